@@ -1,0 +1,60 @@
+# One entry point for users and CI. Every target bootstraps .venv on first use.
+# System packages (need root) are installed by .ci/run; `make deps` prints the apt-get line.
+
+PYTHON  ?= python3
+VENV    := .venv
+VPY     := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+BUILD   := build
+
+# PlatformIO: by default a project-local core prepared by tools/pio_offline.py, so builds work
+# without the PlatformIO registry (here, CI, air-gapped labs). `make PIO_ONLINE=1 ...` uses
+# your normal PlatformIO core and the real registry, platforms and Unity instead.
+ifeq ($(PIO_ONLINE),1)
+PIO_ENV :=
+PIO_PREP :=
+else
+PIO_ENV := PLATFORMIO_CORE_DIR=$(CURDIR)/.pio-core
+PIO_PREP := $(VPY) tools/pio_offline.py
+endif
+PIO := $(PIO_ENV) $(VENV)/bin/pio
+
+.PHONY: all venv deps demo test test-host test-firmware test-system bench fuzz protocol docs clean
+
+all: test
+
+$(STAMP): host/pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
+	  { echo "make: Python >= 3.11 is needed (found $$($(PYTHON) --version))"; exit 1; }
+	@$(PYTHON) -m venv $(VENV) || \
+	  { echo "make: cannot create a virtual environment; run: apt-get install -y python3-venv"; exit 1; }
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q -e 'host[dev]'
+	@touch $@
+
+venv: $(STAMP)
+
+# Prints the one apt-get line for everything the firmware, QEMU and fuzz targets need.
+deps:
+	@$(PYTHON) tools/check_deps.py --print-apt
+
+protocol: $(STAMP)
+	$(VPY) protocol/generate.py --out $(BUILD)/mavlink
+
+demo: $(STAMP) protocol
+	$(VENV)/bin/tdcr kin demo
+
+test: test-host test-firmware
+
+test-host: $(STAMP) protocol
+	$(VPY) -m pytest -q tests/host
+
+test-firmware: $(STAMP) protocol
+	$(PIO_PREP)
+	$(PIO) test -e native
+
+bench: $(STAMP) protocol
+	$(VPY) bench/run.py
+
+clean:
+	rm -rf $(BUILD) .pio

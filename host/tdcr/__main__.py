@@ -1,0 +1,7 @@
+"""Allow `python -m tdcr`."""
+
+import sys
+
+from tdcr.cli import main
+
+sys.exit(main())

@@ -1,0 +1,45 @@
+"""The `tdcr` command line: one sub-module per command group, each with register(subparsers)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from tdcr.errors import TdcrError
+
+# Command groups, in help order. Each module defines register(subparsers) and sets
+# `func` on its parsers; a function returns an exit code (0 when it returns None).
+COMMAND_MODULES = [
+    "tdcr.cli.kin",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tdcr",
+        description="Tendon-driven continuum robot tool: kinematics, SITL, motion, flashing.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = args.func(args)
+    except TdcrError as exc:
+        # One clear line on stderr; the traceback helps nobody at the robot.
+        print(f"tdcr: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("tdcr: interrupted", file=sys.stderr)
+        return 130
+    return 0 if code is None else int(code)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
