@@ -1,0 +1,112 @@
+/* One linear actuator: limits and supervision around the encoder and the PID. */
+#include "core/actuator.h"
+
+#include <math.h>
+
+static float clampf(float x, float lo, float hi)
+{
+    return x < lo ? lo : (x > hi ? hi : x);
+}
+
+void actuator_init(actuator_t *act, const actuator_config_t *config, uint16_t raw,
+                   uint64_t now_us)
+{
+    *act = (actuator_t){0};
+    act->config = *config;
+    encoder_init(&act->encoder, &config->encoder, raw, now_us);
+    pid_reset(&act->pid);
+}
+
+void actuator_configure(actuator_t *act, const actuator_config_t *config)
+{
+    act->config = *config;
+    encoder_configure(&act->encoder, &config->encoder);
+}
+
+void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us)
+{
+    encoder_update(&act->encoder, raw, now_us);
+    float moved_mm = fabsf((float)encoder_last_delta(&act->encoder)) /
+                     act->config.encoder.counts_per_mm;
+    if (moved_mm > act->config.jump_mm) {
+        act->faults |= FAULT_ENCODER_JUMP;
+    }
+}
+
+/* Stall: driving hard enough to move, yet no edge since driving started or since the last
+ * edge, whichever is later, for stall_us. */
+static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
+{
+    bool driving = fabsf(duty) >= act->config.stall_duty;
+    if (driving && !act->driving) {
+        act->driving_since_us = now_us;
+    }
+    act->driving = driving;
+    if (!driving) {
+        return false;
+    }
+    uint64_t last_edge = encoder_last_edge_us(&act->encoder);
+    uint64_t quiet_since = last_edge > act->driving_since_us ? last_edge : act->driving_since_us;
+    return now_us - quiet_since >= act->config.stall_us;
+}
+
+float actuator_control(actuator_t *act, float target_mm, float dt_s, uint64_t now_us)
+{
+    const actuator_config_t *cfg = &act->config;
+    float goal = clampf(target_mm, cfg->min_mm, cfg->max_mm);
+    if (!isfinite(goal)) {
+        goal = act->reference_mm;   /* never chase a non-finite target: hold */
+    }
+    float max_step = cfg->speed_max_mm_s * dt_s;
+    act->reference_mm += clampf(goal - act->reference_mm, -max_step, max_step);
+
+    float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm,
+                            encoder_position_mm(&act->encoder), dt_s);
+    if (update_stall(act, duty, now_us)) {
+        act->faults |= FAULT_STALL;
+    }
+    act->duty = duty;
+    return duty;
+}
+
+bool actuator_home_step(actuator_t *act, uint64_t now_us)
+{
+    float duty = -act->config.home_duty;
+    if (update_stall(act, duty, now_us)) {
+        /* The end stop is reached: this is position 0. */
+        encoder_set_position_mm(&act->encoder, 0.0f);
+        actuator_stop(act);
+        return true;
+    }
+    act->duty = duty;
+    return false;
+}
+
+void actuator_stop(actuator_t *act)
+{
+    act->duty = 0.0f;
+    act->driving = false;
+    pid_reset(&act->pid);
+    act->reference_mm = encoder_position_mm(&act->encoder);
+}
+
+float actuator_position_mm(const actuator_t *act)
+{
+    return encoder_position_mm(&act->encoder);
+}
+
+float actuator_velocity_mm_s(const actuator_t *act)
+{
+    return encoder_velocity_mm_s(&act->encoder);
+}
+
+float actuator_position_from_cable(const actuator_config_t *config, float cable_mm)
+{
+    float offset = cable_mm - config->cable_zero_mm;
+    return config->cable_reversed ? -offset : offset;
+}
+
+float actuator_cable_from_position(const actuator_config_t *config, float position_mm)
+{
+    return config->cable_zero_mm + (config->cable_reversed ? -position_mm : position_mm);
+}

@@ -1,0 +1,69 @@
+/* One linear actuator: encoder + PID + soft limits, speed limit, stall and jump detection. */
+#ifndef TDCR_CORE_ACTUATOR_H
+#define TDCR_CORE_ACTUATOR_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "core/encoder.h"
+#include "core/faults.h"
+#include "core/pid.h"
+
+/* Positions are mm along the stroke from the retracted end (0) as measured by the encoder
+ * since homing. Cable lengths are what the host's kinematics speak:
+ *     length = cable_zero_mm + sign * position, sign = reversed ? -1 : +1,
+ * so each actuator's mounting (which way pulls the cable) is a parameter, not code. */
+typedef struct {
+    encoder_config_t encoder;
+    pid_config_t pid;
+    float min_mm, max_mm;       /* soft stroke limits the reference is clamped to           */
+    float speed_max_mm_s;       /* the reference never moves faster than this               */
+    float stall_duty;           /* |duty| at or above this counts as "driving"              */
+    uint32_t stall_us;          /* driving without a single encoder edge this long: stall   */
+    float jump_mm;              /* more than this in one update: encoder fault              */
+    float cable_zero_mm;        /* cable length when the actuator is at position 0          */
+    bool cable_reversed;        /* true: extending the actuator shortens the cable          */
+    float home_duty;            /* |duty| used to drive into the retracted end stop         */
+} actuator_config_t;
+
+typedef struct {
+    actuator_config_t config;
+    encoder_t encoder;
+    pid_state_t pid;
+    float reference_mm;         /* speed-limited target the PID follows                     */
+    float duty;                 /* last output, -1..1                                       */
+    bool driving;               /* |duty| >= stall_duty at the last step                    */
+    uint64_t driving_since_us;
+    fault_mask_t faults;        /* FAULT_STALL / FAULT_ENCODER_JUMP seen by this actuator   */
+} actuator_t;
+
+/* Start at the current raw encoder count (position 0, unhomed), reference there, output 0. */
+void actuator_init(actuator_t *act, const actuator_config_t *config, uint16_t raw,
+                   uint64_t now_us);
+
+/* Apply new configuration without losing the position. */
+void actuator_configure(actuator_t *act, const actuator_config_t *config);
+
+/* Read the encoder; sets FAULT_ENCODER_JUMP if it moved implausibly far since the last read. */
+void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
+
+/* Follow target_mm (clamped to the soft limits, rate-limited to speed_max) for dt_s seconds;
+ * returns the duty -1..1 and sets FAULT_STALL when driving without motion. */
+float actuator_control(actuator_t *act, float target_mm, float dt_s, uint64_t now_us);
+
+/* Drive toward the retracted end stop at home_duty; returns true once it has stalled there
+ * (no edge for stall_us), at which point the position is set to 0 and the output to 0. */
+bool actuator_home_step(actuator_t *act, uint64_t now_us);
+
+/* Stop: output 0, PID cleared, reference = measured position (so re-arming holds still). */
+void actuator_stop(actuator_t *act);
+
+/* Measured position and velocity. */
+float actuator_position_mm(const actuator_t *act);
+float actuator_velocity_mm_s(const actuator_t *act);
+
+/* Mapping between cable length and actuator position for this actuator's mounting. */
+float actuator_position_from_cable(const actuator_config_t *config, float cable_mm);
+float actuator_cable_from_position(const actuator_config_t *config, float position_mm);
+
+#endif /* TDCR_CORE_ACTUATOR_H */

@@ -1,0 +1,118 @@
+/* Quadrature encoder: 16-bit wrap handling, mm conversion and edge-timed velocity. */
+#include "core/encoder.h"
+
+static void record_edge(encoder_t *enc, uint64_t now_us)
+{
+    enc->edge_head = (uint8_t)((enc->edge_head + 1) % ENCODER_EDGE_HISTORY);
+    enc->edges[enc->edge_head].time_us = now_us;
+    enc->edges[enc->edge_head].count = enc->count;
+    if (enc->edge_count < ENCODER_EDGE_HISTORY) {
+        enc->edge_count++;
+    }
+}
+
+/* Counts/s over the edges within the window, or over the last edge interval when edges are
+ * sparser than the window (the only information there is at very low speed). */
+static float velocity_from_edges(const encoder_t *enc)
+{
+    const encoder_edge_t *newest = &enc->edges[enc->edge_head];
+    const encoder_edge_t *oldest_used = 0;
+    for (uint8_t back = 1; back < enc->edge_count; back++) {
+        const encoder_edge_t *e =
+            &enc->edges[(enc->edge_head + ENCODER_EDGE_HISTORY - back) % ENCODER_EDGE_HISTORY];
+        if (oldest_used != 0 && newest->time_us - e->time_us > enc->config.window_us) {
+            break;
+        }
+        oldest_used = e;
+    }
+    if (oldest_used == 0 || newest->time_us == oldest_used->time_us) {
+        return 0.0f;
+    }
+    float dt_s = (float)(newest->time_us - oldest_used->time_us) * 1e-6f;
+    return (float)(newest->count - oldest_used->count) / dt_s;
+}
+
+void encoder_configure(encoder_t *enc, const encoder_config_t *config)
+{
+    /* The actuator does not move when its parameters change: keep the position in mm. */
+    float position_mm = encoder_position_mm(enc);
+    if (enc->config.reversed != config->reversed) {
+        enc->count = -enc->count;
+        for (uint8_t i = 0; i < ENCODER_EDGE_HISTORY; i++) {
+            enc->edges[i].count = -enc->edges[i].count;
+        }
+        enc->edge_velocity = -enc->edge_velocity;
+    }
+    enc->config = *config;
+    encoder_set_position_mm(enc, position_mm);
+    enc->velocity_mm_s = enc->edge_velocity / config->counts_per_mm;
+}
+
+void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, uint64_t now_us)
+{
+    *enc = (encoder_t){0};
+    enc->config = *config;
+    enc->last_raw = raw;
+    enc->edges[0].time_us = now_us;
+    enc->edge_count = 1;
+}
+
+void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
+{
+    /* Modular 16-bit difference: correct across wrap as long as the counter moves less than
+     * 32767 counts between two updates (at 1 kHz that is 32 m/s). */
+    int32_t delta = (int16_t)(uint16_t)(raw - enc->last_raw);
+    enc->last_raw = raw;
+    if (enc->config.reversed) {
+        delta = -delta;
+    }
+    enc->last_delta = delta;
+
+    if (delta != 0) {
+        enc->count += delta;
+        record_edge(enc, now_us);
+        enc->edge_velocity = velocity_from_edges(enc);
+    }
+    const encoder_edge_t *newest = &enc->edges[enc->edge_head];
+    float velocity = enc->edge_velocity;
+    uint64_t since_edge = now_us - newest->time_us;
+    if (since_edge >= enc->config.standstill_us) {
+        velocity = 0.0f;
+        enc->edge_velocity = 0.0f;
+    } else if (since_edge > 0) {
+        /* No edge for since_edge: the true speed is below one count per that time. */
+        float bound = 1e6f / (float)since_edge;
+        if (velocity > bound) {
+            velocity = bound;
+        } else if (velocity < -bound) {
+            velocity = -bound;
+        }
+    }
+    enc->velocity_mm_s = velocity / enc->config.counts_per_mm;
+}
+
+float encoder_position_mm(const encoder_t *enc)
+{
+    return (float)(enc->count - enc->zero_count) / enc->config.counts_per_mm;
+}
+
+void encoder_set_position_mm(encoder_t *enc, float position_mm)
+{
+    float counts = position_mm * enc->config.counts_per_mm;
+    enc->zero_count = enc->count - (int32_t)(counts >= 0.0f ? counts + 0.5f : counts - 0.5f);
+}
+
+float encoder_velocity_mm_s(const encoder_t *enc)
+{
+    return enc->velocity_mm_s;
+}
+
+int32_t encoder_last_delta(const encoder_t *enc)
+{
+    return enc->last_delta;
+}
+
+uint64_t encoder_last_edge_us(const encoder_t *enc)
+{
+    return enc->edges[enc->edge_head].time_us;
+}

@@ -1,0 +1,69 @@
+/* Cable-length PID: clamped integrator, filtered derivative on measurement, friction offset,
+ * output and slew limits. */
+#include "core/pid.h"
+
+#include <math.h>
+
+static float clampf(float x, float lo, float hi)
+{
+    return x < lo ? lo : (x > hi ? hi : x);
+}
+
+void pid_reset(pid_state_t *pid)
+{
+    *pid = (pid_state_t){0};
+}
+
+float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
+                 float measurement_mm, float dt_s)
+{
+    if (!isfinite(setpoint_mm) || !isfinite(measurement_mm) || !(dt_s > 0.0f)) {
+        pid_reset(pid);
+        return 0.0f;
+    }
+    if (!pid->primed) {
+        /* Derivative on measurement needs a previous sample; starting from "no motion" avoids
+         * the kick a setpoint-derivative PID gives on arming. */
+        pid->last_measurement = measurement_mm;
+        pid->derivative = 0.0f;
+        pid->primed = true;
+    }
+
+    float error = setpoint_mm - measurement_mm;
+
+    float raw_rate = (measurement_mm - pid->last_measurement) / dt_s;
+    pid->last_measurement = measurement_mm;
+    float rc = cfg->d_cutoff_hz > 0.0f ? 1.0f / (6.2831853f * cfg->d_cutoff_hz) : 0.0f;
+    float alpha = dt_s / (dt_s + rc);
+    pid->derivative += alpha * (raw_rate - pid->derivative);
+
+    float target;
+    if (fabsf(error) <= cfg->tolerance_mm) {
+        target = 0.0f;
+    } else {
+        float proportional = cfg->kp * error;
+        float damping = -cfg->kd * pid->derivative;
+        float candidate_integral =
+            clampf(pid->integral + cfg->ki * error * dt_s, -cfg->out_max, cfg->out_max);
+        float unsaturated = proportional + candidate_integral + damping;
+        /* Anti-windup by conditional integration: accept the new integral unless the output is
+         * already saturated in the direction the integral would push it further. */
+        bool pushes_further = (unsaturated > cfg->out_max && error > 0.0f) ||
+                              (unsaturated < -cfg->out_max && error < 0.0f);
+        if (!pushes_further) {
+            pid->integral = candidate_integral;
+        }
+        target = proportional + pid->integral + damping;
+        if (target > 0.0f) {
+            target += cfg->friction_duty;
+        } else if (target < 0.0f) {
+            target -= cfg->friction_duty;
+        }
+        target = clampf(target, -cfg->out_max, cfg->out_max);
+    }
+
+    float max_step = cfg->slew_per_s * dt_s;
+    float output = clampf(target, pid->last_output - max_step, pid->last_output + max_step);
+    pid->last_output = output;
+    return output;
+}

@@ -1,0 +1,100 @@
+/* Timed setpoint queue: validation, ordering and linear interpolation. */
+#include "core/setpoint.h"
+
+#include <math.h>
+
+static setpoint_t *item(setpoint_queue_t *q, uint8_t i)
+{
+    return &q->items[(q->head + i) % SETPOINT_QUEUE_LEN];
+}
+
+void setpoint_queue_reset(setpoint_queue_t *q, uint8_t actuator_count, uint64_t now_us,
+                          const float position_mm[])
+{
+    q->actuator_count = actuator_count > MAX_ACTUATORS ? MAX_ACTUATORS : actuator_count;
+    q->head = 0;
+    q->count = 0;
+    q->anchor.time_us = now_us;
+    for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
+        q->anchor.position_mm[i] = i < q->actuator_count ? position_mm[i] : 0.0f;
+    }
+}
+
+/* Fill out with the validated (and within-tolerance clamped) positions; false if invalid. */
+static bool validate(const setpoint_queue_t *q, const setpoint_t *sp,
+                     const setpoint_limits_t *limits, float out[])
+{
+    for (uint8_t i = 0; i < q->actuator_count; i++) {
+        float x = sp->position_mm[i];
+        if (!isfinite(x) || x < limits->min_mm[i] - limits->tolerance_mm ||
+            x > limits->max_mm[i] + limits->tolerance_mm) {
+            return false;
+        }
+        out[i] = x < limits->min_mm[i] ? limits->min_mm[i]
+                 : (x > limits->max_mm[i] ? limits->max_mm[i] : x);
+    }
+    return true;
+}
+
+setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
+                                      const setpoint_limits_t *limits, uint64_t now_us)
+{
+    setpoint_t clean = {0};
+    if (!validate(q, sp, limits, clean.position_mm)) {
+        q->rejected++;
+        return SETPOINT_REJECTED_INVALID;
+    }
+    clean.time_us = sp->time_us;
+    if (clean.time_us <= now_us) {
+        clean.time_us = now_us;
+        q->late++;
+    }
+    /* Re-anchor at the current target: the interpolation line through "now" is unchanged,
+     * and a plan restart below then continues from where the target really is. */
+    float current[MAX_ACTUATORS];
+    setpoint_queue_sample(q, now_us, current);
+    q->anchor.time_us = now_us;
+    for (uint8_t i = 0; i < q->actuator_count; i++) {
+        q->anchor.position_mm[i] = current[i];
+    }
+    /* A plan restart: drop queued points that are not before the new one. */
+    while (q->count > 0 && item(q, (uint8_t)(q->count - 1))->time_us >= clean.time_us) {
+        q->count--;
+    }
+    if (q->count == SETPOINT_QUEUE_LEN) {
+        q->rejected++;
+        return SETPOINT_REJECTED_FULL;
+    }
+    *item(q, q->count) = clean;
+    q->count++;
+    q->accepted++;
+    return SETPOINT_ACCEPTED;
+}
+
+void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float out[])
+{
+    while (q->count > 0 && item(q, 0)->time_us <= now_us) {
+        q->anchor = *item(q, 0);
+        q->head = (uint8_t)((q->head + 1) % SETPOINT_QUEUE_LEN);
+        q->count--;
+    }
+    if (q->count == 0) {
+        for (uint8_t i = 0; i < q->actuator_count; i++) {
+            out[i] = q->anchor.position_mm[i];
+        }
+        return;
+    }
+    const setpoint_t *next = item(q, 0);
+    /* Here anchor.time_us <= now_us < next->time_us, so the span is > 0. */
+    float fraction = (float)(now_us - q->anchor.time_us) /
+                     (float)(next->time_us - q->anchor.time_us);
+    for (uint8_t i = 0; i < q->actuator_count; i++) {
+        float a = q->anchor.position_mm[i];
+        out[i] = a + fraction * (next->position_mm[i] - a);
+    }
+}
+
+uint8_t setpoint_queue_depth(const setpoint_queue_t *q)
+{
+    return q->count;
+}

@@ -1,0 +1,63 @@
+/* Timed setpoint queue: validated actuator positions on the controller clock, interpolated. */
+#ifndef TDCR_CORE_SETPOINT_H
+#define TDCR_CORE_SETPOINT_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "core/config.h"
+
+/*
+ * The host streams setpoints stamped with a time on this controller's clock (mapped through
+ * TIMESYNC) a little ahead of when they are due, so host and link jitter never reach the
+ * actuators: between two queued points the target moves linearly. The queue starts from an
+ * anchor (time, positions) = where the target was when streaming began.
+ */
+#define SETPOINT_QUEUE_LEN 32   /* 0.64 s of lead at the host's 50 Hz default */
+
+typedef struct {
+    uint64_t time_us;
+    float position_mm[MAX_ACTUATORS];
+} setpoint_t;
+
+typedef enum {
+    SETPOINT_ACCEPTED = 0,
+    SETPOINT_REJECTED_INVALID,   /* NaN/inf or outside the limits by more than the tolerance */
+    SETPOINT_REJECTED_FULL,      /* queue full: the host is too far ahead                    */
+} setpoint_result_t;
+
+typedef struct {
+    float min_mm[MAX_ACTUATORS];
+    float max_mm[MAX_ACTUATORS];
+    float tolerance_mm;          /* beyond a limit by at most this: clamped, not rejected    */
+} setpoint_limits_t;
+
+typedef struct {
+    uint8_t actuator_count;
+    setpoint_t anchor;           /* the point the target moves from                          */
+    setpoint_t items[SETPOINT_QUEUE_LEN];
+    uint8_t head;
+    uint8_t count;
+    uint32_t accepted, rejected, late;  /* counters reported in telemetry                   */
+} setpoint_queue_t;
+
+/* Empty the queue and hold position_mm from now_us on. */
+void setpoint_queue_reset(setpoint_queue_t *q, uint8_t actuator_count, uint64_t now_us,
+                          const float position_mm[]);
+
+/*
+ * Validate and queue one setpoint. Invalid values leave the queue untouched (so a rejected
+ * setpoint never moves anything). A setpoint not later than the last queued one replaces
+ * every queued point at or after its time (the host restarted its plan); one already due
+ * (time <= now) is queued for now, the actuators' speed limit then governs the motion.
+ */
+setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
+                                      const setpoint_limits_t *limits, uint64_t now_us);
+
+/* Target positions at now_us into out (actuator_count values); consumes points now past. */
+void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float out[]);
+
+/* Points still waiting (not yet reached). */
+uint8_t setpoint_queue_depth(const setpoint_queue_t *q);
+
+#endif /* TDCR_CORE_SETPOINT_H */

@@ -1,0 +1,65 @@
+/* The board seam: every function a port (native fake, sim, stm32f4) provides to the core. */
+#ifndef TDCR_HAL_H
+#define TDCR_HAL_H
+
+/*
+ * Rules for implementers:
+ * - Everything here is called from the main loop only, never from an interrupt, so a port
+ *   may keep its ISRs float-free and share state with them through plain integer counters.
+ * - No call blocks: serial I/O moves what fits and returns; flash calls may take the time the
+ *   part needs for one page (the core only touches flash when disarmed).
+ * - Channels are numbered 0..HAL_MAX_CHANNELS-1; a port with fewer channels ignores writes to
+ *   the missing ones and reads 0 from them.
+ */
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define HAL_MAX_CHANNELS 6      /* actuator channels a board may offer (two segments)      */
+#define HAL_PWM_MAX 32767       /* |duty| full scale: +HAL_PWM_MAX extends, -HAL_PWM_MAX retracts */
+#define HAL_UNIQUE_ID_BYTES 12  /* 96-bit device id, as on STM32 parts                    */
+
+/* Bring up clocks, timers, PWM (all outputs at 0), serial, flash access; called once first. */
+void hal_init(void);
+
+/* Monotonic microseconds since boot; wraps at 2^32 (71.6 min), the core extends it to 64 bit. */
+uint32_t hal_micros(void);
+
+/* Set the signed duty of one H-bridge channel, -HAL_PWM_MAX..HAL_PWM_MAX; 0 is coast/off. */
+void hal_pwm_set(uint8_t channel, int16_t duty);
+
+/* Raw 16-bit quadrature counter of one channel; free-running, wraps, never reset by the port. */
+uint16_t hal_encoder_count(uint8_t channel);
+
+/* Copy up to max received bytes into buf without waiting; returns how many were copied. */
+size_t hal_serial_read(uint8_t *buf, size_t max);
+
+/* Queue up to len bytes for sending without waiting; returns how many were accepted. */
+size_t hal_serial_write(const uint8_t *buf, size_t len);
+
+/* Number of flash pages reserved for parameter storage (the core needs at least 2). */
+uint32_t hal_flash_page_count(void);
+
+/* Size in bytes of each reserved page (all pages are the same size). */
+uint32_t hal_flash_page_size(void);
+
+/* Read len bytes at offset inside page into dst; false if the range is outside the page. */
+bool hal_flash_read(uint32_t page, uint32_t offset, void *dst, uint32_t len);
+
+/* Erase one page (contents become the part's erased value); false on failure. */
+bool hal_flash_erase(uint32_t page);
+
+/* Program len bytes at offset (4-byte aligned offset and len) into an erased page; false on failure. */
+bool hal_flash_program(uint32_t page, uint32_t offset, const void *src, uint32_t len);
+
+/* Feed the independent hardware watchdog; the core calls it once per control tick. */
+void hal_watchdog_kick(void);
+
+/* Reset the board; does not return on hardware (a host port may restart its process). */
+void hal_reboot(void);
+
+/* Copy the device's 96-bit unique id into out. */
+void hal_unique_id(uint8_t out[HAL_UNIQUE_ID_BYTES]);
+
+#endif /* TDCR_HAL_H */
