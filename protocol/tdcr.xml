@@ -76,6 +76,15 @@
       <entry value="1024" name="TDCR_FAULT_CONFIG_INVALID">
         <description>Latched. The parameters are inconsistent (e.g. an actuator count other than 3 or 6, a lower stroke limit above the upper one, zero counts per mm): outputs stay off. Remedy: correct the parameters named in the STATUSTEXT, save, reboot.</description>
       </entry>
+      <entry value="2048" name="TDCR_FAULT_HOMING_FAILED">
+        <description>Latched. Homing did not reach its end stop within the homing travel and time (parameters): the actuator did not move, moved the wrong way, or its end stop is missing. TDCR_FAULT_NOT_HOMED stays set. Remedy: check that the actuator moves and the direction (sign) parameter; clear faults and home again.</description>
+      </entry>
+      <entry value="4096" name="TDCR_FAULT_PARAM_STORE_WRITE">
+        <description>Latched. Saving the parameters (MAV_CMD_PREFLIGHT_STORAGE) failed to erase, write or verify a flash page; the previous good copy is kept and used at the next boot. Remedy: save again; if it keeps failing the flash is worn or the board faulty: replace it.</description>
+      </entry>
+      <entry value="8192" name="TDCR_FAULT_ESTOP">
+        <description>Latched. An emergency stop was commanded (MAV_CMD_TDCR_ESTOP) and the controller is in ESTOP with its outputs off. Remedy: make the robot safe, then send MAV_CMD_TDCR_CLEAR_FAULTS.</description>
+      </entry>
     </enum>
     <enum name="TDCR_SETPOINT_FLAGS" bitmask="true">
       <description>Flags of TDCR_CABLE_SETPOINT.</description>
