@@ -1,0 +1,1 @@
+"""Constant-curvature kinematics of tendon-driven continuum robots (conventions: docs/kinematics.md)."""

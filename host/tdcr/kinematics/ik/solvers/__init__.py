@@ -1,0 +1,1 @@
+"""IK solvers: a closed-form single-segment guess and a projected Levenberg-Marquardt refiner."""

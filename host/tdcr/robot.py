@@ -1,0 +1,295 @@
+"""Robot description: load a TOML file into validated, immutable dataclasses (docs/robot.md)."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any, Callable
+
+from tdcr.errors import RobotFileError
+
+DEFAULT_ROBOT = "prototype"
+_BUILTIN_DIR = "robots"
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """The linear actuator that pulls every cable (all actuators of a robot are the same model)."""
+
+    stroke: float  # m, usable travel 0..stroke
+    max_speed: float  # m/s, rated no-load speed
+    home_position: float  # m, actuator position when the robot is straight at nominal lengths
+    max_pull_force: float  # N
+    max_push_force: float  # N
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One constant-curvature segment and the tendons that terminate at its tip."""
+
+    length: float  # m, nominal backbone length s (the straight, home length)
+    tendon_radius: float  # m, distance d of this segment's tendons from the backbone
+    sections: int  # spacer sections n; 0 = continuous backbone
+    tendon_angles: tuple[float, ...]  # rad, angle of each tendon about z from x
+    extensible: bool
+    max_curvature: float  # 1/m
+    length_min: float  # m, equal to length when inextensible
+    length_max: float  # m, equal to length when inextensible
+
+    @property
+    def tendon_count(self) -> int:
+        return len(self.tendon_angles)
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A serial chain of segments, base to tip, and the actuator model pulling their cables."""
+
+    name: str
+    segments: tuple[Segment, ...]
+    actuator: Actuator
+    source: str = "<memory>"  # where it was loaded from, for messages
+
+    @property
+    def actuator_count(self) -> int:
+        return sum(seg.tendon_count for seg in self.segments)
+
+
+# ---------------------------------------------------------------------------------------------
+# Schema. Each key: (required, parse function, what is expected). A parse function returns the
+# value or raises _Bad(expected). Adding a key (e.g. a segment's `controller` or `channels`, or
+# a top-level [[controllers]] table) is one line here plus its check.
+
+
+class _Bad(Exception):
+    """A value that fails its check; the message says what was expected."""
+
+
+def _number(value: Any, what: str) -> float:
+    # bool is an int subclass in Python; `true` is not a length.
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _Bad(what)
+    return float(value)
+
+
+def _positive(what: str) -> Callable[[Any], float]:
+    def parse(value: Any) -> float:
+        number = _number(value, what)
+        if number <= 0:
+            raise _Bad(what)
+        return number
+
+    return parse
+
+
+def _string(value: Any) -> str:
+    if not isinstance(value, str):
+        raise _Bad("a string")
+    return value
+
+
+def _boolean(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise _Bad("true or false")
+    return value
+
+
+def _sections(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise _Bad("an integer >= 0 (0 = continuous backbone)")
+    return value
+
+
+def _tendon_angles(value: Any) -> tuple[float, ...]:
+    what = "a list of at least 3 distinct angles in degrees, not all within one half-plane"
+    if not isinstance(value, list) or len(value) < 3:
+        raise _Bad(what)
+    angles = [_number(a, what) for a in value]
+    wrapped = sorted(a % 360.0 for a in angles)
+    gaps = [b - a for a, b in zip(wrapped, wrapped[1:])] + [wrapped[0] + 360.0 - wrapped[-1]]
+    # Cables only pull: to bend in every direction the tendons must surround the backbone,
+    # i.e. no gap between neighbours may reach 180 deg. Coincident tendons are a typo.
+    if min(gaps) < 1e-9 or max(gaps) >= 180.0:
+        raise _Bad(what)
+    return tuple(math.radians(a) for a in angles)
+
+
+_TOP_KEYS: dict[str, tuple[bool, str]] = {
+    "name": (False, "a string"),
+    "description": (False, "a string"),
+    "actuator": (True, "a table [actuator]"),
+    "segments": (True, "one or more [[segments]] tables"),
+}
+
+_ACTUATOR_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
+    "stroke": (True, _positive("a stroke > 0 in m")),
+    "max_speed": (True, _positive("a speed > 0 in m/s")),
+    "home_position": (True, _positive("a position > 0 in m, below stroke")),
+    "max_pull_force": (True, _positive("a force > 0 in N")),
+    "max_push_force": (True, _positive("a force > 0 in N")),
+}
+
+_SEGMENT_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
+    "length": (True, _positive("a length > 0 in m")),
+    "tendon_radius": (True, _positive("a radius > 0 in m, below 1/max_curvature")),
+    "sections": (True, _sections),
+    "tendon_angles_deg": (False, _tendon_angles),
+    "extensible": (False, _boolean),
+    "max_curvature": (True, _positive("a curvature > 0 in 1/m")),
+    "length_min": (False, _positive("a length > 0 in m, at most length")),
+    "length_max": (False, _positive("a length in m, at least length")),
+}
+
+DEFAULT_TENDON_ANGLES_DEG = (90.0, 210.0, 330.0)  # design.md section 2, the seed's Eq. 7
+
+
+class _Reader:
+    """Validates one parsed file; every error names the file, the key and what is expected."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, where: str, key: str, expected: str, got: Any = None) -> RobotFileError:
+        got_text = "" if got is None else f", got {got!r}"
+        return RobotFileError(f"{self.source}: {where}key '{key}': expected {expected}{got_text}")
+
+    def table(self, data: dict, schema: dict, where: str) -> dict[str, Any]:
+        unknown = sorted(set(data) - set(schema))
+        if unknown:
+            raise self.fail(where, unknown[0], "one of " + ", ".join(schema), "unknown key")
+        values = {}
+        for key, (required, parse) in schema.items():
+            if key not in data:
+                if required:
+                    raise self.fail(where, key, _expected(parse), "nothing (missing key)")
+                continue
+            try:
+                values[key] = parse(data[key])
+            except _Bad as bad:
+                raise self.fail(where, key, str(bad), data[key]) from None
+        return values
+
+    def actuator(self, data: Any) -> Actuator:
+        if not isinstance(data, dict):
+            raise self.fail("", "actuator", "a table [actuator]", data)
+        values = self.table(data, _ACTUATOR_KEYS, "[actuator] ")
+        if values["home_position"] >= values["stroke"]:
+            raise self.fail(
+                "[actuator] ", "home_position",
+                f"a position below stroke = {values['stroke']} m", values["home_position"],
+            )
+        return Actuator(**values)
+
+    def segment(self, data: Any, number: int) -> Segment:
+        where = f"[[segments]] {number}, "
+        if not isinstance(data, dict):
+            raise self.fail("", "segments", "an array of tables [[segments]]", data)
+        values = self.table(data, _SEGMENT_KEYS, where)
+        length = values["length"]
+        max_curvature = values["max_curvature"]
+        extensible = values.get("extensible", False)
+        if values["tendon_radius"] >= 1.0 / max_curvature:
+            # A tendon farther out than the tightest bend radius would cross the backbone.
+            raise self.fail(
+                where, "tendon_radius",
+                f"a radius below 1/max_curvature = {1.0 / max_curvature:.6g} m",
+                values["tendon_radius"],
+            )
+        if not extensible:
+            for key in ("length_min", "length_max"):
+                if key in values:
+                    raise self.fail(where, key, "no length range unless extensible = true", values[key])
+        length_min = values.get("length_min", length)
+        length_max = values.get("length_max", length)
+        if length_min > length:
+            raise self.fail(where, "length_min", f"at most length = {length} m", length_min)
+        if length_max < length:
+            raise self.fail(where, "length_max", f"at least length = {length} m", length_max)
+        sections = values["sections"]
+        if sections > 0 and max_curvature * length_max >= sections * math.pi:
+            # Each spacer joint bends by theta / n; at pi the disks would fold onto each other
+            # and the n-section tendon map stops being invertible.
+            raise self.fail(
+                where, "max_curvature",
+                f"a curvature below sections * pi / length = {sections * math.pi / length_max:.6g} 1/m",
+                max_curvature,
+            )
+        angles = values.get("tendon_angles_deg")
+        if angles is None:
+            angles = tuple(math.radians(a) for a in DEFAULT_TENDON_ANGLES_DEG)
+        return Segment(
+            length=length,
+            tendon_radius=values["tendon_radius"],
+            sections=sections,
+            tendon_angles=angles,
+            extensible=extensible,
+            max_curvature=max_curvature,
+            length_min=length_min,
+            length_max=length_max,
+        )
+
+    def robot(self, data: dict, default_name: str) -> Robot:
+        unknown = sorted(set(data) - set(_TOP_KEYS))
+        if unknown:
+            raise self.fail("", unknown[0], "one of " + ", ".join(_TOP_KEYS), "unknown key")
+        for key, (required, expected) in _TOP_KEYS.items():
+            if required and key not in data:
+                raise self.fail("", key, expected, "nothing (missing key)")
+        for key in ("name", "description"):
+            if key in data and not isinstance(data[key], str):
+                raise self.fail("", key, "a string", data[key])
+        segments = data["segments"]
+        if not isinstance(segments, list) or not segments:
+            raise self.fail("", "segments", _TOP_KEYS["segments"][1], segments)
+        return Robot(
+            name=data.get("name", default_name),
+            segments=tuple(self.segment(seg, i + 1) for i, seg in enumerate(segments)),
+            actuator=self.actuator(data["actuator"]),
+            source=self.source,
+        )
+
+
+def _expected(parse: Callable[[Any], Any]) -> str:
+    """What a parse function expects, found by feeding it a value no key accepts."""
+    try:
+        parse(object())
+    except _Bad as bad:
+        return str(bad)
+    return "a value"  # pragma: no cover - every parser rejects object()
+
+
+def parse_robot(text: str, source: str = "<string>") -> Robot:
+    """Validate TOML text; raises RobotFileError naming source, key and what is expected."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotFileError(f"{source}: not valid TOML: {exc}") from None
+    return _Reader(source).robot(data, pathlib.Path(source).stem)
+
+
+def builtin_robot_names() -> list[str]:
+    folder = resources.files("tdcr").joinpath(_BUILTIN_DIR)
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_robot(path_or_name: str | pathlib.Path | None = None) -> Robot:
+    """Load a robot file, or a shipped robot by name ("prototype", "extended"); None = default."""
+    if path_or_name is None:
+        path_or_name = DEFAULT_ROBOT
+    path = pathlib.Path(path_or_name)
+    if path.is_file():
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise RobotFileError(f"{path}: cannot read robot file: {exc}") from None
+        return parse_robot(text, str(path))
+    name = str(path_or_name)
+    if name in builtin_robot_names():
+        resource = resources.files("tdcr").joinpath(_BUILTIN_DIR, f"{name}.toml")
+        return parse_robot(resource.read_text(encoding="utf-8"), f"{name}.toml (built in)")
+    raise RobotFileError(
+        f"{name}: no such robot file (built-in robots: {', '.join(builtin_robot_names())})"
+    )
