@@ -50,20 +50,38 @@ static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
     return now_us - quiet_since >= act->config.stall_us;
 }
 
-float actuator_control(actuator_t *act, float target_mm, float dt_s, uint64_t now_us)
+float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
+                       uint64_t now_us)
 {
     const actuator_config_t *cfg = &act->config;
     float goal = clampf(target_mm, cfg->min_mm, cfg->max_mm);
-    if (!isfinite(goal)) {
+    if (!isfinite(goal) || !isfinite(target_velocity_mm_s)) {
         goal = act->reference_mm;   /* never chase a non-finite target: hold */
+        target_velocity_mm_s = 0.0f;
     }
     float max_step = cfg->speed_max_mm_s * dt_s;
-    act->reference_mm += clampf(goal - act->reference_mm, -max_step, max_step);
+    float gap = goal - act->reference_mm;
+    float step = clampf(gap, -max_step, max_step);
+    act->reference_mm += step;
+    /* Feed-forward velocity: the target's own while the reference is on it (none when the
+     * target is clamped at a limit), the speed limit while the reference is catching up. */
+    float velocity;
+    if (step == gap) {
+        velocity = goal == target_mm
+                       ? clampf(target_velocity_mm_s, -cfg->speed_max_mm_s, cfg->speed_max_mm_s)
+                       : 0.0f;
+    } else {
+        velocity = step / dt_s;
+    }
 
-    float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm,
-                            encoder_position_mm(&act->encoder), dt_s);
+    float position = encoder_position_mm(&act->encoder);
+    float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm, velocity, position, dt_s);
     if (update_stall(act, duty, now_us)) {
-        act->faults |= FAULT_STALL;
+        act->faults |= FAULT_ENCODER_STALL;
+    }
+    if ((position > cfg->max_mm + cfg->limit_margin_mm && duty > 0.0f) ||
+        (position < cfg->min_mm - cfg->limit_margin_mm && duty < 0.0f)) {
+        act->faults |= FAULT_STROKE_LIMIT;
     }
     act->duty = duty;
     return duty;

@@ -17,6 +17,8 @@ typedef struct {
     encoder_config_t encoder;
     pid_config_t pid;
     float min_mm, max_mm;       /* soft stroke limits the reference is clamped to           */
+    float limit_margin_mm;      /* measured this far beyond a limit while driving further out:
+                                   FAULT_STROKE_LIMIT (a sign or offset error, not noise)    */
     float speed_max_mm_s;       /* the reference never moves faster than this               */
     float stall_duty;           /* |duty| at or above this counts as "driving"              */
     uint32_t stall_us;          /* driving without a single encoder edge this long: stall   */
@@ -34,7 +36,7 @@ typedef struct {
     float duty;                 /* last output, -1..1                                       */
     bool driving;               /* |duty| >= stall_duty at the last step                    */
     uint64_t driving_since_us;
-    fault_mask_t faults;        /* FAULT_STALL / FAULT_ENCODER_JUMP seen by this actuator   */
+    fault_mask_t faults;        /* FAULT_ENCODER_STALL / FAULT_ENCODER_JUMP seen by this actuator   */
 } actuator_t;
 
 /* Start at the current raw encoder count (position 0, unhomed), reference there, output 0. */
@@ -47,9 +49,11 @@ void actuator_configure(actuator_t *act, const actuator_config_t *config);
 /* Read the encoder; sets FAULT_ENCODER_JUMP if it moved implausibly far since the last read. */
 void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
 
-/* Follow target_mm (clamped to the soft limits, rate-limited to speed_max) for dt_s seconds;
- * returns the duty -1..1 and sets FAULT_STALL when driving without motion. */
-float actuator_control(actuator_t *act, float target_mm, float dt_s, uint64_t now_us);
+/* Follow target_mm moving at target_velocity_mm_s (clamped to the soft limits, rate-limited
+ * to speed_max) for dt_s seconds; returns the duty -1..1. Sets FAULT_ENCODER_STALL when
+ * driving without motion and FAULT_STROKE_LIMIT when driving outward beyond a limit. */
+float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
+                       uint64_t now_us);
 
 /* Drive toward the retracted end stop at home_duty; returns true once it has stalled there
  * (no edge for stall_us), at which point the position is set to 0 and the output to 0. */

@@ -1,28 +1,31 @@
-/* Fault bits shared by every core module, reported in telemetry and cleared only by command. */
+/* Fault bits shared by every core module; the values are the dialect's TDCR_FAULT flags. */
 #ifndef TDCR_CORE_FAULTS_H
 #define TDCR_CORE_FAULTS_H
 
 #include <stdint.h>
 
 /*
- * Bits latch: once set they stay set until the host sends the clear-faults command, so a
+ * Latched bits stay set until the clear-faults command (and their cause is gone), so a
  * transient problem is never lost between two telemetry samples. Any latched bit blocks
- * arming. Bits marked "stops" also move the controller to FAULT (outputs off).
+ * arming, and one raised while ARMED or HOMING switches the outputs off (state FAULT).
+ * link.c checks at compile time that these equal the generated TDCR_FAULT_* values.
  */
 enum {
-    FAULT_STALL              = 1u << 0,  /* stops: driven but the encoder did not move       */
-    FAULT_ENCODER_JUMP       = 1u << 1,  /* stops: encoder moved faster than physically possible */
-    FAULT_HOMING_FAILED      = 1u << 2,  /* stops: homing did not find the end stop in time   */
-    FAULT_LOOP_OVERRUN       = 1u << 3,  /* stops: control ticks were missed repeatedly       */
-    FAULT_HOST_TIMEOUT       = 1u << 4,  /* armed without a valid setpoint: held, then disarmed */
-    FAULT_SETPOINT_REJECTED  = 1u << 5,  /* a setpoint was NaN/inf/out of range: ignored      */
-    FAULT_PARAM_STORE_CORRUPT = 1u << 6, /* stored parameters unreadable: booted with defaults */
-    FAULT_PARAM_STORE_WRITE  = 1u << 7,  /* saving parameters to flash failed                 */
-    FAULT_ESTOP              = 1u << 8,  /* e-stop commanded                                  */
+    FAULT_WATCHDOG_EXPIRED = 1u << 0,   /* armed without a valid setpoint: held, disarmed  */
+    FAULT_ENCODER_STALL = 1u << 1,      /* driven, encoder did not move                     */
+    FAULT_ENCODER_JUMP = 1u << 2,       /* encoder moved more than physically possible      */
+    FAULT_STROKE_LIMIT = 1u << 3,       /* beyond a soft stroke limit while driving outward */
+    FAULT_SETPOINT_INVALID = 1u << 4,   /* setpoint rejected; the robot did not move on it  */
+    FAULT_PARAM_STORE_CORRUPT = 1u << 5,/* no valid parameter set in flash: defaults in use */
+    FAULT_OVERCURRENT = 1u << 6,        /* reserved for boards with current sensing         */
+    FAULT_LOOP_OVERRUN = 1u << 7,       /* a control tick took longer than allowed          */
+    FAULT_NOT_HOMED = 1u << 8,          /* condition, not latched: positions unreferenced   */
+    FAULT_HW_WATCHDOG_RESET = 1u << 9,  /* last reset came from the hardware watchdog       */
+    FAULT_CONFIG_INVALID = 1u << 10,    /* parameters inconsistent: outputs stay off        */
 };
 
-/* Faults that take the controller to FAULT and switch the outputs off. */
-#define FAULTS_STOPPING (FAULT_STALL | FAULT_ENCODER_JUMP | FAULT_HOMING_FAILED | FAULT_LOOP_OVERRUN)
+/* Bits that are conditions (recomputed, never latched, not cleared by command). */
+#define FAULT_CONDITIONS (FAULT_NOT_HOMED)
 
 typedef uint32_t fault_mask_t;
 

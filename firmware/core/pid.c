@@ -15,9 +15,10 @@ void pid_reset(pid_state_t *pid)
 }
 
 float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
-                 float measurement_mm, float dt_s)
+                 float setpoint_velocity_mm_s, float measurement_mm, float dt_s)
 {
-    if (!isfinite(setpoint_mm) || !isfinite(measurement_mm) || !(dt_s > 0.0f)) {
+    if (!isfinite(setpoint_mm) || !isfinite(setpoint_velocity_mm_s) ||
+        !isfinite(measurement_mm) || !(dt_s > 0.0f)) {
         pid_reset(pid);
         return 0.0f;
     }
@@ -37,15 +38,16 @@ float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
     float alpha = dt_s / (dt_s + rc);
     pid->derivative += alpha * (raw_rate - pid->derivative);
 
+    float feedforward = cfg->kff * setpoint_velocity_mm_s;
     float target;
-    if (fabsf(error) <= cfg->tolerance_mm) {
+    if (fabsf(error) <= cfg->tolerance_mm && feedforward == 0.0f) {
         target = 0.0f;
     } else {
         float proportional = cfg->kp * error;
         float damping = -cfg->kd * pid->derivative;
         float candidate_integral =
             clampf(pid->integral + cfg->ki * error * dt_s, -cfg->out_max, cfg->out_max);
-        float unsaturated = proportional + candidate_integral + damping;
+        float unsaturated = feedforward + proportional + candidate_integral + damping;
         /* Anti-windup by conditional integration: accept the new integral unless the output is
          * already saturated in the direction the integral would push it further. */
         bool pushes_further = (unsaturated > cfg->out_max && error > 0.0f) ||
@@ -53,7 +55,7 @@ float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
         if (!pushes_further) {
             pid->integral = candidate_integral;
         }
-        target = proportional + pid->integral + damping;
+        target = feedforward + proportional + pid->integral + damping;
         if (target > 0.0f) {
             target += cfg->friction_duty;
         } else if (target < 0.0f) {

@@ -8,6 +8,8 @@ typedef struct {
     float kp;               /* duty per mm of error                                          */
     float ki;               /* duty per mm*s                                                 */
     float kd;               /* duty per mm/s, applied to the measurement, not the error      */
+    float kff;              /* duty per mm/s of reference velocity (feed-forward: a lead-screw
+                               actuator's speed is about proportional to duty)              */
     float d_cutoff_hz;      /* first-order low-pass on the derivative (hall counts are coarse) */
     float out_max;          /* |duty| limit, 0..1                                            */
     float slew_per_s;       /* max change of duty per second (protects gearbox and supply)   */
@@ -28,9 +30,10 @@ typedef struct {
 /* Clear integrator, derivative and slew history; call on arming and whenever control resumes. */
 void pid_reset(pid_state_t *pid);
 
-/* One control step of dt_s seconds; returns the duty to apply. A non-finite input or dt <= 0
- * returns 0 and resets the state (the caller's fault handling decides what happens next). */
+/* One control step of dt_s seconds with the reference velocity for feed-forward; returns the
+ * duty to apply. A non-finite input or dt <= 0 returns 0 and resets the state (the caller's
+ * fault handling decides what happens next). */
 float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
-                 float measurement_mm, float dt_s);
+                 float setpoint_velocity_mm_s, float measurement_mm, float dt_s);
 
 #endif /* TDCR_CORE_PID_H */

@@ -56,8 +56,20 @@ bool hal_flash_program(uint32_t page, uint32_t offset, const void *src, uint32_t
 /* Feed the independent hardware watchdog; the core calls it once per control tick. */
 void hal_watchdog_kick(void);
 
-/* Reset the board; does not return on hardware (a host port may restart its process). */
+/* Reset the board; does not return on hardware. A test fake may return: the core then re-inits. */
 void hal_reboot(void);
+
+/* Why the board last started (values as the dialect's TDCR_RESET_CAUSE). */
+typedef enum {
+    HAL_RESET_UNKNOWN = 0,
+    HAL_RESET_POWER_ON = 1,
+    HAL_RESET_SOFTWARE = 2,
+    HAL_RESET_HW_WATCHDOG = 3,
+    HAL_RESET_PIN = 4,
+} hal_reset_cause_t;
+
+/* Cause of the last reset, read once at boot (e.g. from RCC_CSR on STM32). */
+hal_reset_cause_t hal_reset_cause(void);
 
 /* Copy the device's 96-bit unique id into out. */
 void hal_unique_id(uint8_t out[HAL_UNIQUE_ID_BYTES]);

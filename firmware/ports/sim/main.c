@@ -1,0 +1,115 @@
+/* Entry point of the sim port: the real firmware main loop, in lockstep with a simulated plant. */
+#include <errno.h>
+#include <getopt.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/app.h"
+#include "ports/sim/sim.h"
+
+#ifndef PIO_UNIT_TESTING
+
+/* One plant/firmware step per simulated 100 us: 10 plant steps per 1 kHz control tick, so the
+ * loop sees time advance in realistic increments between its ticks. */
+#define SIM_STEP_US 100u
+
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    stop_requested = 1;
+}
+
+static void usage(FILE *out)
+{
+    fprintf(out,
+            "usage: tdcr-sim --port PORT [options]\n"
+            "  --index N          controller index (unique id, default 0)\n"
+            "  --actuators 3|6    factory-default actuator count (default 3)\n"
+            "  --port PORT        UDP port on 127.0.0.1 for MAVLink (required)\n"
+            "  --time-scale S     simulated seconds per wall second (default 1)\n"
+            "  --seed N           seed of the encoder noise (default 1)\n"
+            "  --flash FILE       file that holds the flash pages (default: RAM only)\n"
+            "  --counts-per-mm C  encoder resolution of the plant (default 20)\n"
+            "  --noise C          encoder count jitter, counts peak-to-peak (default 0)\n"
+            "  --backlash MM      actuator backlash (default 0)\n"
+            "  --deadband F       static-friction deadband, fraction of full duty (default 0.08)\n");
+}
+
+static bool parse_double(const char *text, const char *name, double min, double max, double *out)
+{
+    char *end = NULL;
+    errno = 0;
+    double v = strtod(text, &end);
+    if (errno != 0 || end == text || *end != '\0' || !(v >= min && v <= max)) {
+        fprintf(stderr, "tdcr-sim: %s must be a number in [%g, %g], got '%s'\n", name, min, max,
+                text);
+        return false;
+    }
+    *out = v;
+    return true;
+}
+
+int main(int argc, char **argv)
+{
+    static const struct option options[] = {
+        {"index", required_argument, NULL, 'i'},     {"actuators", required_argument, NULL, 'a'},
+        {"port", required_argument, NULL, 'p'},      {"time-scale", required_argument, NULL, 't'},
+        {"seed", required_argument, NULL, 's'},      {"flash", required_argument, NULL, 'f'},
+        {"counts-per-mm", required_argument, NULL, 'c'}, {"noise", required_argument, NULL, 'n'},
+        {"backlash", required_argument, NULL, 'b'},  {"deadband", required_argument, NULL, 'd'},
+        {"help", no_argument, NULL, 'h'},            {NULL, 0, NULL, 0},
+    };
+    sim_options_t sim = {.controller_index = 0, .udp_port = 0, .time_scale = 1.0, .flash_path = NULL};
+    plant_config_t plant = plant_default_config();
+    double index = 0, actuators = 3, port = 0, seed = 1;
+    int opt;
+    while ((opt = getopt_long(argc, argv, "", options, NULL)) != -1) {
+        bool ok = true;
+        switch (opt) {
+        case 'i': ok = parse_double(optarg, "--index", 0, 74, &index); break;
+        case 'a': ok = parse_double(optarg, "--actuators", 3, 6, &actuators); break;
+        case 'p': ok = parse_double(optarg, "--port", 1, 65535, &port); break;
+        case 't': ok = parse_double(optarg, "--time-scale", 0.01, 1000, &sim.time_scale); break;
+        case 's': ok = parse_double(optarg, "--seed", 0, 4294967295.0, &seed); break;
+        case 'f': sim.flash_path = optarg; break;
+        case 'c': ok = parse_double(optarg, "--counts-per-mm", 0.1, 10000, &plant.counts_per_mm); break;
+        case 'n': ok = parse_double(optarg, "--noise", 0, 100, &plant.noise_counts); break;
+        case 'b': ok = parse_double(optarg, "--backlash", 0, 10, &plant.backlash_mm); break;
+        case 'd': ok = parse_double(optarg, "--deadband", 0, 0.9, &plant.deadband); break;
+        case 'h': usage(stdout); return 0;
+        default: usage(stderr); return 2;
+        }
+        if (!ok) {
+            return 2;
+        }
+    }
+    if (port == 0 || (actuators != 3 && actuators != 6)) {
+        fprintf(stderr, "tdcr-sim: %s\n", port == 0 ? "--port is required" : "--actuators must be 3 or 6");
+        usage(stderr);
+        return 2;
+    }
+    sim.controller_index = (unsigned)index;
+    sim.udp_port = (uint16_t)port;
+    if (!sim_board_open(&sim, &plant, (uint64_t)seed)) {
+        return 1;
+    }
+    sim_board_set_argv(argv);
+    signal(SIGTERM, on_signal);
+    signal(SIGINT, on_signal);
+
+    app_init();
+    app_set_factory_actuator_count((uint8_t)actuators);
+    while (!stop_requested) {
+        sim_board_service_link();
+        app_poll();
+        sim_board_advance(SIM_STEP_US);
+        sim_board_pace();
+    }
+    return 0;
+}
+
+#endif /* PIO_UNIT_TESTING */

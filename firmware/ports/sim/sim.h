@@ -1,0 +1,36 @@
+/* The sim port's board state, shared by its hal implementation and its main loop. */
+#ifndef TDCR_SIM_SIM_H
+#define TDCR_SIM_SIM_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "ports/sim/plant.h"
+
+#define SIM_FLASH_PAGES 2
+#define SIM_FLASH_PAGE_SIZE 4096
+
+typedef struct {
+    unsigned controller_index;   /* derives the unique id                              */
+    uint16_t udp_port;           /* 127.0.0.1:udp_port                                 */
+    double time_scale;           /* simulated seconds per wall second                   */
+    const char *flash_path;      /* file holding the flash pages; NULL = RAM only       */
+} sim_options_t;
+
+/* Open the UDP socket and the flash file; false (with a message on stderr) on failure. */
+bool sim_board_open(const sim_options_t *options, const plant_config_t *plant, uint64_t seed);
+
+/* Advance simulated time by dt_us and the plant with it. */
+void sim_board_advance(uint32_t dt_us);
+
+/* Send what the core wrote since the last flush as one datagram to every known peer, and
+ * take in any datagrams that arrived. Call once per loop iteration. */
+void sim_board_service_link(void);
+
+/* Sleep until wall time catches up with simulated time (at the time scale). */
+void sim_board_pace(void);
+
+/* The command line the process was started with, for hal_reboot's re-exec. */
+void sim_board_set_argv(char **argv);
+
+#endif /* TDCR_SIM_SIM_H */
