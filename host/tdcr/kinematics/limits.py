@@ -21,6 +21,8 @@ from tdcr.robot import Robot
 _INSIDE_M = 1e-12
 _INSIDE_REL = 1e-12
 _PROJECTION_SWEEPS = 12
+# violations() reports limits for people; it forgives rounding, feasible() does not.
+_REPORT_SLACK = 1e-12
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,7 @@ class JointLimits:
     # --- checks -----------------------------------------------------------------------------
 
     def violations(self, q: Sequence[float], lengths: Sequence[float] | None = None) -> list[Violation]:
-        """Every limit q breaks (empty when feasible). Exact comparisons: no tolerance."""
+        """Every limit q breaks, as sentences (empty when within limits, up to rounding)."""
         found = []
         for k, seg in enumerate(self.segments):
             u, v, s = q[3 * k], q[3 * k + 1], q[3 * k + 2]
@@ -73,7 +75,8 @@ class JointLimits:
                     f"segment {k + 1}: s = {s:.6g} m outside [{seg.length_min:.6g}, {seg.length_max:.6g}] m",
                 ))
             kappa = math.hypot(u, v) / s if s > 0 else math.inf
-            if kappa > seg.max_curvature:
+            # A kappa given as 1/0.14 comes back from (u, v) a few ulps larger: not a violation.
+            if kappa > seg.max_curvature * (1.0 + _REPORT_SLACK):
                 found.append(Violation(
                     "curvature", k,
                     f"segment {k + 1}: curvature {kappa:.6g} 1/m above max_curvature {seg.max_curvature:.6g}",

@@ -12,34 +12,9 @@ from typing import Sequence
 
 import numpy as np
 
-from tdcr.kinematics.chain import batch_cable_lengths, batch_forward
+from tdcr.kinematics.chain import batch_forward
 from tdcr.kinematics.limits import JointLimits
-
-
-def sample_feasible(limits: JointLimits, count: int, rng: np.random.Generator) -> np.ndarray:
-    """`count` joint vectors (count, 3N), uniform over each curvature disk (by area) and length
-    range, rejecting those outside actuator strokes. Raises if almost nothing is feasible."""
-    robot = limits.robot
-    batches = []
-    have = 0
-    attempts = 0
-    while have < count:
-        attempts += 1
-        if attempts > 200:
-            raise RuntimeError("fewer than 1 in 200 random configurations is within the limits")
-        n = max(2 * (count - have), 256)
-        cols = []
-        for seg in robot.segments:
-            s = rng.uniform(seg.length_min, seg.length_max, n)
-            radius = seg.max_curvature * s * np.sqrt(rng.uniform(0.0, 1.0, n))
-            angle = rng.uniform(-math.pi, math.pi, n)
-            cols += [radius * np.cos(angle), radius * np.sin(angle), s]
-        q = np.stack(cols, axis=1)
-        lengths = batch_cable_lengths(robot, q[:, 0::3], q[:, 1::3], q[:, 2::3])
-        ok = np.all((lengths >= limits.cable_min) & (lengths <= limits.cable_max), axis=1)
-        batches.append(q[ok])
-        have += int(ok.sum())
-    return np.concatenate(batches)[:count]
+from tdcr.kinematics.workspace import sample_feasible
 
 
 class SeedTable:
