@@ -17,3 +17,40 @@ class RobotFileError(TdcrError):
     """A robot description that fails validation; the message names file and key."""
 
     exit_code = 2
+
+
+class LinkError(TdcrError):
+    """The MAVLink link to a controller failed: cannot open, no answer, lost, wrong identity."""
+
+    exit_code = 3
+
+
+class LinkLostError(LinkError):
+    """Controllers stopped sending heartbeats; `lost` names them (component ids)."""
+
+    def __init__(self, message: str, lost: tuple[int, ...] = ()):
+        super().__init__(message)
+        self.lost = lost
+
+
+class DialectMismatchError(LinkError):
+    """A controller runs firmware built for another dialect; the message says how to reflash it."""
+
+
+class CommandError(LinkError):
+    """A COMMAND_LONG was refused or never acknowledged; `command` and `result` say which and why."""
+
+    def __init__(self, message: str, command: int = 0, result: int | None = None):
+        super().__init__(message)
+        self.command = command
+        self.result = result  # MAV_RESULT, None when no COMMAND_ACK arrived
+
+
+class ParamError(LinkError):
+    """A parameter could not be read or written (unknown name, no answer, value not taken)."""
+
+
+class MotionError(TdcrError):
+    """A motion cannot be planned or was stopped (unreachable, too fast, not armed, fault)."""
+
+    exit_code = 4

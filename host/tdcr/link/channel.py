@@ -1,0 +1,162 @@
+"""One MAVLink connection (serial, UDP or TCP): a receive thread that fans messages out to listeners."""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from typing import Any, Callable
+
+from tdcr import protocol
+from tdcr.errors import LinkError
+
+Listener = Callable[[Any], None]
+
+# Connection-string prefixes pymavlink opens as sockets. Anything else is taken for a serial
+# port, written PORT or PORT,BAUD (a ':' would make pymavlink read it as a UDP address).
+_SOCKET_PREFIXES = ("tcp:", "tcpin:", "udp:", "udpin:", "udpout:", "udpbcast:")
+DEFAULT_BAUD = 115200
+
+
+def _split_serial(connection: str) -> tuple[str, int]:
+    port, _, baud = connection.partition(",")
+    if not baud:
+        return port, DEFAULT_BAUD
+    try:
+        return port, int(baud)
+    except ValueError:
+        raise LinkError(f"{connection}: baud rate '{baud}' is not an integer (write PORT,BAUD)") from None
+
+
+class Waiter:
+    """Collects the messages a predicate accepts from the moment it is created (so no reply is missed
+    between sending a request and starting to wait for it)."""
+
+    def __init__(self, channel: "Channel", predicate: Callable[[Any], bool]):
+        self._channel = channel
+        self._predicate = predicate
+        self._queue: queue.Queue = queue.Queue()
+        channel.add_listener(self._offer)
+
+    def _offer(self, msg: Any) -> None:
+        if self._predicate(msg):
+            self._queue.put(msg)
+
+    def get(self, timeout: float) -> Any | None:
+        """The next accepted message, or None after timeout seconds."""
+        try:
+            return self._queue.get(timeout=max(timeout, 0.0))
+        except queue.Empty:
+            return None
+
+    def close(self) -> None:
+        self._channel.remove_listener(self._offer)
+
+    def __enter__(self) -> "Waiter":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class Channel:
+    """A mavutil connection speaking the tdcr dialect as the ground station.
+
+    Sending is serialized by a lock (pymavlink's encoder and sequence counter are not thread
+    safe); received messages go to every listener from the receive thread, so listeners must be
+    quick and must not block.
+    """
+
+    def __init__(self, connection: str, source_system: int = protocol.HOST_SYSTEM_ID,
+                 source_component: int = protocol.HOST_COMPONENT_ID):
+        from pymavlink import mavutil
+
+        self.connection = connection
+        protocol.use_with_mavutil()
+        try:
+            if connection.startswith(_SOCKET_PREFIXES):
+                self._conn = mavutil.mavlink_connection(
+                    connection, source_system=source_system, source_component=source_component,
+                    dialect="tdcr", autoreconnect=False)
+            else:
+                port, baud = _split_serial(connection)
+                self._conn = mavutil.mavlink_connection(
+                    port, baud=baud, source_system=source_system,
+                    source_component=source_component, dialect="tdcr")
+        except LinkError:
+            raise
+        except Exception as exc:  # pymavlink raises OSError, SerialException, socket errors...
+            raise LinkError(f"cannot open {connection}: {exc}") from None
+        # Frames are MAVLink 2 from the first byte; stop mavutil from re-selecting a dialect.
+        self._conn.WIRE_PROTOCOL_VERSION = "2.0"
+        self._conn.first_byte = False
+        self.mav = self._conn.mav
+        self.dialect = protocol.load_dialect()
+        self._send_lock = threading.Lock()
+        self._listeners: list[Listener] = []
+        self._listeners_lock = threading.Lock()
+        self._closed = threading.Event()
+        self.received = 0  # valid messages so far
+        self.last_receive = 0.0  # time.monotonic() of the newest valid message
+        self.error: str | None = None  # why the receive thread stopped, if it did
+        self._thread = threading.Thread(target=self._receive_loop, name=f"mavlink {connection}",
+                                        daemon=True)
+        self._thread.start()
+
+    # -- sending -------------------------------------------------------------------------------
+    def send(self, message_name: str, *args: Any, **kwargs: Any) -> None:
+        """Send one message by its pymavlink name, e.g. send("command_long", ...)."""
+        if self._closed.is_set():
+            raise LinkError(f"{self.connection}: link is closed")
+        encode = getattr(self.mav, f"{message_name}_send")
+        try:
+            with self._send_lock:
+                encode(*args, **kwargs)
+        except OSError as exc:
+            raise LinkError(f"{self.connection}: cannot send {message_name}: {exc}") from None
+
+    # -- receiving -----------------------------------------------------------------------------
+    def add_listener(self, listener: Listener) -> None:
+        with self._listeners_lock:
+            self._listeners = self._listeners + [listener]
+
+    def remove_listener(self, listener: Listener) -> None:
+        with self._listeners_lock:
+            self._listeners = [item for item in self._listeners if item is not listener]
+
+    def waiter(self, predicate: Callable[[Any], bool]) -> Waiter:
+        return Waiter(self, predicate)
+
+    def _receive_loop(self) -> None:
+        while not self._closed.is_set():
+            try:
+                msg = self._conn.recv_match(blocking=True, timeout=0.05)
+            except Exception as exc:  # a serial port unplugged, a TCP peer gone
+                if self._closed.is_set():
+                    return
+                self.error = str(exc) or type(exc).__name__
+                time.sleep(0.05)
+                continue
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            self.received += 1
+            self.last_receive = time.monotonic()
+            for listener in self._listeners:  # a snapshot: add/remove replace the list
+                try:
+                    listener(msg)
+                except Exception as exc:  # a broken listener must not stop the link for all
+                    self.error = f"listener {listener!r} failed on {msg.get_type()}: {exc!r}"
+
+    def close(self) -> None:
+        if self._closed.is_set():
+            return
+        self._closed.set()
+        self._thread.join(timeout=1.0)
+        try:
+            self._conn.close()
+        except Exception:
+            pass  # closing a dead port must not hide the error that made us close it
+
+    @property
+    def closed(self) -> bool:
+        return self._closed.is_set()

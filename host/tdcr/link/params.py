@@ -1,0 +1,198 @@
+"""MAVLink parameter protocol client: list, get, set and save the parameters of one component."""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+from dataclasses import dataclass
+
+from tdcr.errors import ParamError
+from tdcr.link.channel import Channel
+from tdcr.link.commands import CommandClient
+
+MAV_CMD_PREFLIGHT_STORAGE = 245
+
+# MAV_PARAM_TYPE -> struct format of the integer it holds (REAL32/REAL64 are floats).
+_INT_FORMATS = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
+MAV_PARAM_TYPE_REAL32 = 9
+MAV_PARAM_TYPE_INT32 = 6
+
+# How an integer travels in PARAM_VALUE.param_value (a float), announced by the component in
+# AUTOPILOT_VERSION.capabilities: its bytes copied into the float (PX4, the spec's default) or
+# converted by a C cast (ArduPilot).
+ENCODE_BYTEWISE = "bytewise"
+ENCODE_C_CAST = "c_cast"
+MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE = 16
+MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST = 131072
+
+
+def encoding_from_capabilities(capabilities: int, default: str = ENCODE_C_CAST) -> str:
+    if capabilities & MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE:
+        return ENCODE_BYTEWISE
+    if capabilities & MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST:
+        return ENCODE_C_CAST
+    return default
+
+
+def encode_value(value: float | int, param_type: int, encoding: str) -> float:
+    """The float to put in PARAM_SET.param_value for a value of this MAV_PARAM_TYPE."""
+    fmt = _INT_FORMATS.get(param_type)
+    if fmt is None:
+        if param_type not in (MAV_PARAM_TYPE_REAL32, 10):
+            raise ParamError(f"parameter type {param_type} (64-bit integer) does not fit PARAM_SET")
+        return float(value)
+    if isinstance(value, float) and not value.is_integer():
+        raise ParamError(f"{value} is not an integer, but the parameter is of integer type {param_type}")
+    number = int(value)
+    try:
+        raw = struct.pack(fmt, number)
+    except struct.error:
+        raise ParamError(f"{number} is out of range for parameter type {param_type}") from None
+    if encoding == ENCODE_C_CAST:
+        return float(number)
+    return struct.unpack("<f", raw.ljust(4, b"\0"))[0]
+
+
+def decode_value(param_value: float, param_type: int, encoding: str) -> float | int:
+    """The value a PARAM_VALUE carries: an int for integer types, a float otherwise."""
+    fmt = _INT_FORMATS.get(param_type)
+    if fmt is None:
+        return float(param_value)
+    if encoding == ENCODE_C_CAST:
+        return int(round(param_value)) if math.isfinite(param_value) else 0
+    raw = struct.pack("<f", param_value)
+    return struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0]
+
+
+def _same_float32(a: float, b: float) -> bool:
+    return struct.pack("<f", a) == struct.pack("<f", b)
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    value: float | int
+    type: int  # MAV_PARAM_TYPE
+    index: int
+    count: int
+
+
+class ParamClient:
+    """Parameters of one component; names are at most 16 characters (the PARAM_* field size)."""
+
+    def __init__(self, channel: Channel, target_system: int, target_component: int,
+                 commands: CommandClient | None = None, encoding: str = ENCODE_C_CAST,
+                 timeout: float = 0.5, retries: int = 3, who: str | None = None):
+        self.channel = channel
+        self.target_system = target_system
+        self.target_component = target_component
+        self.commands = commands or CommandClient(channel, target_system, target_component)
+        self.encoding = encoding
+        self.timeout = timeout
+        self.retries = retries
+        self.who = who or f"component {target_component}"
+        self._types: dict[str, int] = {}  # name -> MAV_PARAM_TYPE, learned from PARAM_VALUE
+
+    def _from_target(self, msg) -> bool:
+        return (msg.get_type() == "PARAM_VALUE" and msg.get_srcSystem() == self.target_system
+                and msg.get_srcComponent() == self.target_component)
+
+    def _param(self, msg) -> Param:
+        self._types[msg.param_id] = msg.param_type
+        return Param(msg.param_id, decode_value(msg.param_value, msg.param_type, self.encoding),
+                     msg.param_type, msg.param_index, msg.param_count)
+
+    @staticmethod
+    def _check_name(name: str) -> bytes:
+        raw = name.encode("ascii", "replace")
+        if not name or len(raw) > 16:
+            raise ParamError(f"parameter name '{name}' must be 1 to 16 ASCII characters")
+        return raw
+
+    def list(self, timeout: float = 5.0) -> dict[str, Param]:
+        """Every parameter, by name. Missing indices are re-read one by one, as the protocol advises."""
+        found: dict[int, Param] = {}
+        count = None
+        with self.channel.waiter(self._from_target) as values:
+            self.channel.send("param_request_list", self.target_system, self.target_component)
+            deadline = time.monotonic() + timeout
+            quiet = self.timeout  # a pause this long ends the stream
+            while time.monotonic() < deadline:
+                msg = values.get(min(quiet, deadline - time.monotonic()))
+                if msg is None:
+                    break
+                param = self._param(msg)
+                count = param.count
+                if 0 <= param.index < param.count:
+                    found[param.index] = param
+                if count is not None and len(found) >= count:
+                    break
+            if count is None:
+                raise ParamError(f"{self.who}: no PARAM_VALUE answered PARAM_REQUEST_LIST on "
+                                 f"{self.channel.connection} within {self.timeout:g} s")
+            for index in range(count):
+                if index in found:
+                    continue
+                for _ in range(self.retries + 1):
+                    self.channel.send("param_request_read", self.target_system, self.target_component,
+                                      b"", index)
+                    msg = self._wait(values, lambda m: m.param_index == index)
+                    if msg is not None:
+                        found[index] = self._param(msg)
+                        break
+                else:
+                    raise ParamError(f"{self.who}: parameter #{index} of {count} never arrived")
+        return {param.name: param for param in sorted(found.values(), key=lambda p: p.index)}
+
+    def _wait(self, values, accept) -> object | None:
+        deadline = time.monotonic() + self.timeout
+        while True:
+            msg = values.get(deadline - time.monotonic())
+            if msg is None or accept(msg):
+                return msg
+
+    def get(self, name: str) -> Param:
+        raw = self._check_name(name)
+        with self.channel.waiter(self._from_target) as values:
+            for _ in range(self.retries + 1):
+                self.channel.send("param_request_read", self.target_system, self.target_component, raw, -1)
+                msg = self._wait(values, lambda m: m.param_id == name)
+                if msg is not None:
+                    return self._param(msg)
+        raise ParamError(f"{self.who}: no parameter '{name}' (no PARAM_VALUE after "
+                         f"{self.retries + 1} requests; `tdcr param list` shows the names)")
+
+    def set(self, name: str, value: float | int, param_type: int | None = None) -> Param:
+        """Write one parameter and return the value the component reports back (PARAM_VALUE).
+
+        The type is the one the component announced (read first if not known yet), so an integer
+        parameter is never written as a float. Raises ParamError when the component keeps a
+        different value (it rejected or clamped it).
+        """
+        raw = self._check_name(name)
+        if not isinstance(value, int) and not math.isfinite(value):
+            raise ParamError(f"{name}: {value} is not a finite number")
+        if param_type is None:
+            param_type = self._types.get(name)
+        if param_type is None:
+            param_type = self.get(name).type
+        wire = encode_value(value, param_type, self.encoding)
+        with self.channel.waiter(self._from_target) as values:
+            for _ in range(self.retries + 1):
+                self.channel.send("param_set", self.target_system, self.target_component, raw, wire,
+                                  param_type)
+                msg = self._wait(values, lambda m: m.param_id == name)
+                if msg is None:
+                    continue
+                param = self._param(msg)
+                if not _same_float32(msg.param_value, wire):
+                    raise ParamError(f"{self.who}: {name} = {value} was not taken; the controller "
+                                     f"keeps {param.value} (out of range or read-only?)")
+                return param
+        raise ParamError(f"{self.who}: no PARAM_VALUE confirmed {name} = {value} after "
+                         f"{self.retries + 1} tries")
+
+    def save(self) -> None:
+        """Store the parameters in the controller's flash (MAV_CMD_PREFLIGHT_STORAGE, param1 = 1); no reboot."""
+        self.commands.send(MAV_CMD_PREFLIGHT_STORAGE, [1], timeout=2.0)

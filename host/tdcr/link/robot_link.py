@@ -1,0 +1,320 @@
+"""The link to a whole robot: every controller discovered, identified and clock-synced, addressed by segment."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+from tdcr import protocol
+from tdcr.errors import CommandError, LinkError, LinkLostError
+from tdcr.link.channel import Channel
+from tdcr.link.commands import CommandClient
+from tdcr.link.heartbeat import HeartbeatSender, send_gcs_heartbeat
+from tdcr.link.identity import (MAV_CMD_REQUEST_MESSAGE, SegmentInfo, check_dialect, controller_index,
+                                discover, read_segment_infos)
+from tdcr.link.params import ParamClient
+from tdcr.link.telemetry import Telemetry
+from tdcr.link.timesync import ClockSync
+
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MSG_ID_HEARTBEAT = 0
+
+SETPOINT_FLAG_VELOCITY_VALID = 1
+SETPOINT_FLAG_CLEAR_QUEUE = 2
+
+
+@dataclass
+class Controller:
+    """One segment controller: its address, its clients, the segments it drives."""
+
+    channel: Channel
+    system_id: int
+    component_id: int
+    segments: list[SegmentInfo]
+    commands: CommandClient = field(init=False)
+    params: ParamClient = field(init=False)
+    clock: ClockSync = field(init=False)
+    last_message: float = 0.0  # host time.monotonic() of its newest message of any kind
+    last_heartbeat: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.commands = CommandClient(self.channel, self.system_id, self.component_id, who=self.name)
+        self.params = ParamClient(self.channel, self.system_id, self.component_id,
+                                  commands=self.commands, who=self.name)
+        self.clock = ClockSync(self.channel, self.system_id, self.component_id, who=self.name)
+
+    @property
+    def index(self) -> int:
+        return controller_index(self.component_id)
+
+    @property
+    def name(self) -> str:
+        segments = ", ".join(str(s.segment) for s in self.segments)
+        label = "segment" if len(self.segments) == 1 else "segments"
+        return f"controller {self.index} ({label} {segments})" if self.segments else f"controller {self.index}"
+
+    @property
+    def board(self) -> str:
+        return self.segments[0].board if self.segments else ""
+
+
+def state_name(state: int | None) -> str:
+    return "UNKNOWN" if state is None else protocol.enum_name("TDCR_CONTROLLER_STATE", state)
+
+
+class RobotLink:
+    """Controllers reached over one or more channels, with telemetry, heartbeats and clocks running.
+
+    Build it with RobotLink.connect(); close() it (or use it as a context manager) to stop the
+    background threads and close the ports.
+    """
+
+    def __init__(self, channels: list[Channel], controllers: list[Controller], telemetry: Telemetry,
+                 heartbeats: HeartbeatSender):
+        self.channels = channels
+        self.controllers = controllers
+        self.telemetry = telemetry
+        self._heartbeats = heartbeats
+        self._by_component = {c.component_id: c for c in controllers}
+        self._seq: dict[int, int] = {}
+        self._seq_lock = threading.Lock()
+        self.segments: dict[int, SegmentInfo] = {}
+        for controller in controllers:
+            for info in controller.segments:
+                self.segments[info.segment] = info
+        for channel in channels:
+            channel.add_listener(self._note_alive)
+
+    # -- building ------------------------------------------------------------------------------
+    @classmethod
+    def connect(cls, connections: Sequence[str], timeout: float = 5.0, check_dialects: bool = True,
+                sync_clocks: bool = True) -> "RobotLink":
+        """Open every connection, discover its controllers by heartbeat, read their identity, refuse
+        a dialect mismatch and fit their clocks. Raises LinkError naming what did not answer."""
+        if not connections:
+            raise LinkError("no connection given (--connect CONN, e.g. udpout:127.0.0.1:14560, "
+                            "/dev/ttyACM0,115200 or tcp:127.0.0.1:5760) and no sim running "
+                            "(start one with `tdcr sim start`)")
+        channels: list[Channel] = []
+        telemetry = Telemetry()
+        heartbeats = HeartbeatSender(channels)
+        try:
+            for connection in connections:
+                channel = Channel(connection)
+                channels.append(channel)
+                telemetry.attach(channel)
+            for channel in channels:
+                _announce(channel)  # all at once: every controller starts answering in parallel
+            controllers = []
+            for channel in channels:
+                found = discover(channel, timeout=timeout, send_heartbeat=lambda c=channel: _announce(c),
+                                 settle=0.15)
+                if not found:
+                    raise LinkError(f"no controller heartbeat on {channel.connection} within {timeout:g} s: "
+                                    f"check the connection string, cable and power (or `tdcr sim status`)")
+                for system_id, component_id in found:
+                    infos = read_segment_infos(channel, system_id, component_id)
+                    controllers.append(Controller(channel, system_id, component_id, infos))
+            _check_unique(controllers)
+            if check_dialects:
+                for controller in controllers:
+                    for info in controller.segments:
+                        check_dialect(info)
+            heartbeats.start()
+            link = cls(channels, controllers, telemetry, heartbeats)
+            now = time.monotonic()
+            for controller in controllers:
+                controller.last_message = controller.last_heartbeat = now
+            if sync_clocks:
+                link.sync_clocks()
+            return link
+        except BaseException:
+            heartbeats.stop()
+            for channel in channels:
+                channel.close()
+            raise
+
+    def close(self) -> None:
+        self._heartbeats.stop()
+        for controller in self.controllers:
+            controller.clock.close()
+        self.telemetry.detach_all()
+        for channel in self.channels:
+            channel.close()
+
+    def __enter__(self) -> "RobotLink":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- addressing ------------------------------------------------------------------------------
+    def controller_of(self, segment: int) -> Controller:
+        for controller in self.controllers:
+            if any(info.segment == segment for info in controller.segments):
+                return controller
+        known = ", ".join(str(s) for s in sorted(self.segments)) or "none"
+        raise LinkError(f"no controller drives segment {segment} (segments on the link: {known}); "
+                        f"check the robot file against `tdcr scan`")
+
+    def sync_clocks(self) -> None:
+        for controller in self.controllers:
+            controller.clock.sync()
+
+    # -- state -----------------------------------------------------------------------------------
+    def _note_alive(self, msg) -> None:
+        controller = self._by_component.get(msg.get_srcComponent())
+        if controller is None or msg.get_srcSystem() != controller.system_id:
+            return
+        now = time.monotonic()
+        controller.last_message = now
+        if msg.get_type() == "HEARTBEAT":
+            controller.last_heartbeat = now
+
+    def state(self, controller: Controller) -> int | None:
+        """The controller's TDCR_CONTROLLER_STATE from its newest heartbeat or cable state."""
+        newest, state = -1.0, None
+        beat = self.telemetry.heartbeats.get(controller.component_id)
+        if beat is not None:
+            newest, state = beat.received, beat.state
+        for info in controller.segments:
+            cable = self.telemetry.cable_states.get(info.segment)
+            if cable is not None and cable.received > newest:
+                newest, state = cable.received, cable.state
+        return state
+
+    def fault_flags(self, controller: Controller) -> int:
+        """The controller's newest reported TDCR_FAULT flags (0 before any telemetry)."""
+        newest, flags = -1.0, 0
+        status = self.telemetry.statuses.get(controller.component_id)
+        if status is not None:
+            newest, flags = status.received, status.fault_flags
+        for info in controller.segments:
+            cable = self.telemetry.cable_states.get(info.segment)
+            if cable is not None and cable.received > newest:
+                newest, flags = cable.received, cable.fault_flags
+        return flags
+
+    def lost(self, timeout: float = 3.0, heartbeat_only: bool = True) -> list[Controller]:
+        """Controllers silent for more than timeout s (no heartbeat, or no message at all)."""
+        now = time.monotonic()
+        return [c for c in self.controllers
+                if now - (c.last_heartbeat if heartbeat_only else c.last_message) > timeout]
+
+    def check_alive(self, timeout: float = 3.0, heartbeat_only: bool = True) -> None:
+        lost = self.lost(timeout, heartbeat_only)
+        if lost:
+            names = ", ".join(f"{c.name} on {c.channel.connection}" for c in lost)
+            raise LinkLostError(f"link lost: no {'heartbeat' if heartbeat_only else 'message'} for "
+                                f"{timeout:g} s from {names}", lost=tuple(c.component_id for c in lost))
+
+    # -- commands to every controller -------------------------------------------------------------
+    def command_all(self, command: int, params: Sequence[float] = (), timeout: float | None = None,
+                    controllers: Sequence[Controller] | None = None) -> None:
+        """Send to each controller; raises the first CommandError after trying all of them, so one
+        refusal does not leave the others unasked."""
+        errors: list[CommandError] = []
+        for controller in controllers or self.controllers:
+            try:
+                controller.commands.send(command, params, timeout=timeout)
+            except CommandError as exc:
+                errors.append(exc)
+        if errors:
+            if len(errors) > 1:
+                raise type(errors[0])("; ".join(str(e) for e in errors), command=command,
+                                      result=errors[0].result)
+            raise errors[0]
+
+    def arm(self) -> None:
+        self.command_all(MAV_CMD_COMPONENT_ARM_DISARM, [1])
+
+    def disarm(self) -> None:
+        self.command_all(MAV_CMD_COMPONENT_ARM_DISARM, [0])
+
+    def home(self, method: int = 0) -> None:
+        self.command_all(protocol.MAV_CMD_TDCR_HOME, [-1, method])
+
+    def estop(self) -> None:
+        self.command_all(protocol.MAV_CMD_TDCR_ESTOP)
+
+    def clear_faults(self, mask: int = 0) -> None:
+        self.command_all(protocol.MAV_CMD_TDCR_CLEAR_FAULTS, [mask])
+
+    def set_message_interval(self, message_id: int, rate_hz: float) -> None:
+        self.command_all(MAV_CMD_SET_MESSAGE_INTERVAL, [message_id, 1e6 / rate_hz])
+
+    def stop_all(self, estop: bool) -> list[str]:
+        """Stop every controller as fast as possible: first one unacknowledged command to all (so they
+        stop within one packet time of each other), then confirm each with retries. ESTOP when
+        estop, else disarm (escalated to ESTOP if the disarm is not confirmed). Returns problems, never
+        raises: it runs while something already went wrong."""
+        command, params = ((protocol.MAV_CMD_TDCR_ESTOP, []) if estop
+                           else (MAV_CMD_COMPONENT_ARM_DISARM, [0]))
+        for controller in self.controllers:
+            try:
+                controller.commands.send_nowait(command, params)
+            except LinkError:
+                pass  # the confirmation below reports it
+        problems = []
+        for controller in self.controllers:
+            try:
+                controller.commands.send(command, params, timeout=0.3, retries=2)
+                continue
+            except LinkError as exc:
+                if estop:
+                    problems.append(str(exc))
+                    continue
+            try:
+                controller.commands.send(protocol.MAV_CMD_TDCR_ESTOP, [], timeout=0.3, retries=2)
+            except LinkError as exc:
+                problems.append(str(exc))
+        return problems
+
+    # -- setpoints --------------------------------------------------------------------------------
+    def send_setpoint(self, segment: int, controller_time_us: int, lengths: Sequence[float],
+                      velocities: Sequence[float] | None = None, clear_queue: bool = False) -> int:
+        """Queue cable lengths of one segment for a time on its controller's clock; returns the seq."""
+        controller = self.controller_of(segment)
+        with self._seq_lock:
+            seq = self._seq.get(segment, 0) + 1
+            self._seq[segment] = seq
+        flags = SETPOINT_FLAG_CLEAR_QUEUE if clear_queue else 0
+        if velocities is not None:
+            flags |= SETPOINT_FLAG_VELOCITY_VALID
+        else:
+            velocities = (0.0,) * len(lengths)
+        controller.channel.send("tdcr_cable_setpoint", controller_time_us, seq,
+                                [float(x) for x in lengths], [float(v) for v in velocities],
+                                controller.system_id, controller.component_id, segment, flags)
+        return seq
+
+
+def _announce(channel: Channel) -> None:
+    """Our heartbeat plus a broadcast request for theirs, so controllers answer without waiting up to
+    a second for their next periodic heartbeat."""
+    send_gcs_heartbeat(channel)
+    channel.send("command_long", 0, 0, MAV_CMD_REQUEST_MESSAGE, 0, MSG_ID_HEARTBEAT, 0, 0, 0, 0, 0, 0)
+
+
+def _check_unique(controllers: list[Controller]) -> None:
+    """Two controllers claiming one component id or one segment cannot be addressed apart."""
+    seen_component: dict[tuple[int, int], Controller] = {}
+    seen_segment: dict[int, Controller] = {}
+    for controller in controllers:
+        key = (controller.system_id, controller.component_id)
+        if key in seen_component:
+            other = seen_component[key]
+            raise LinkError(f"two controllers answer as component {controller.component_id}: on "
+                            f"{other.channel.connection} and {controller.channel.connection}; give one "
+                            f"another identity with `tdcr flash --segment N`")
+        seen_component[key] = controller
+        for info in controller.segments:
+            if info.segment in seen_segment:
+                other = seen_segment[info.segment]
+                raise LinkError(f"segment {info.segment} is claimed by {other.name} on "
+                                f"{other.channel.connection} and by {controller.name} on "
+                                f"{controller.channel.connection}; reflash one with `tdcr flash --segment N`")
+            seen_segment[info.segment] = controller

@@ -1,0 +1,189 @@
+"""Link against fake controllers on UDP loopback: discovery, identity, dialect check, commands, params, loss."""
+
+import time
+
+import pytest
+
+from fake_controller import ARMED, DISARMED, FakeController
+from tdcr import protocol
+from tdcr.errors import CommandError, DialectMismatchError, LinkError, LinkLostError, ParamError
+from tdcr.link import (CommandDenied, CommandFailed, CommandRejected, CommandTimeout, CommandUnsupported,
+                       RobotLink, state_name)
+
+
+@pytest.fixture
+def fakes():
+    started = []
+
+    def make(**kwargs):
+        fake = FakeController(**kwargs).start()
+        started.append(fake)
+        return fake
+
+    yield make
+    for fake in started:
+        fake.stop()
+
+
+@pytest.fixture
+def link_to():
+    links = []
+
+    def connect(*fakes, **kwargs):
+        link = RobotLink.connect([f.connection for f in fakes], timeout=2.0, **kwargs)
+        links.append(link)
+        return link
+
+    yield connect
+    for link in links:
+        link.close()
+
+
+def test_connect_discovers_and_identifies_two_controllers(fakes, link_to):
+    a, b = fakes(index=0, segments=(0,), board="simA"), fakes(index=1, segments=(1,), board="simB")
+    link = link_to(a, b)
+    assert [c.component_id for c in link.controllers] == [25, 26]
+    assert sorted(link.segments) == [0, 1]
+    assert link.controller_of(1).board == "simB"
+    assert link.segments[0].speed_max == pytest.approx(0.0057)
+    assert link.segments[1].tendon_angles[0] == pytest.approx(1.5707963, rel=1e-6)
+    assert "segment 1" in link.controller_of(1).name
+    with pytest.raises(LinkError, match="no controller drives segment 2"):
+        link.controller_of(2)
+
+
+def test_one_controller_driving_two_segments(fakes, link_to):
+    link = link_to(fakes(index=0, segments=(0, 1)))
+    assert len(link.controllers) == 1
+    assert [s.segment for s in link.controllers[0].segments] == [0, 1]
+    assert link.controller_of(0) is link.controller_of(1)
+
+
+def test_dialect_mismatch_names_segment_board_and_remedy(fakes, link_to):
+    good = fakes(index=0, segments=(0,))
+    bad = fakes(index=1, segments=(1,), board="stm32f4")
+    bad.dialect_hash = protocol.dialect_hash() ^ 0x1
+    with pytest.raises(DialectMismatchError) as err:
+        link_to(good, bad)
+    text = str(err.value)
+    assert "segment 1" in text and "stm32f4" in text and "tdcr flash --segment 1" in text
+    # Without the check (tdcr scan wants to list it anyway) the link comes up.
+    assert len(link_to(good, bad, check_dialects=False).controllers) == 2
+
+
+def test_no_controller_is_a_clear_error():
+    silent = FakeController()
+    silent.silent = True
+    with silent:
+        with pytest.raises(LinkError, match="no controller heartbeat on udpout:127.0.0.1"):
+            RobotLink.connect([silent.connection], timeout=0.4)
+    with pytest.raises(LinkError, match="tdcr sim start"):
+        RobotLink.connect([])
+
+
+def test_commands_and_state_machine(fakes, link_to):
+    fake = fakes()
+    link = link_to(fake)
+    controller = link.controllers[0]
+    with pytest.raises(CommandRejected, match="MAV_CMD_COMPONENT_ARM_DISARM temporarily rejected"):
+        link.arm()  # not homed yet
+    link.home()
+    assert link.telemetry.wait(lambda t: link.fault_flags(controller) == 0 and link.state(controller) == DISARMED, 2.0)
+    link.arm()
+    assert link.telemetry.wait(lambda t: link.state(controller) == ARMED, 1.0)
+    assert state_name(link.state(controller)) == "ARMED"
+    link.disarm()
+    assert fake.state == DISARMED
+
+
+@pytest.mark.parametrize("result, error, words", [
+    (1, CommandRejected, "temporarily rejected"), (2, CommandDenied, "denied"),
+    (3, CommandUnsupported, "unsupported"), (4, CommandFailed, "failed"),
+])
+def test_refusals_become_errors_naming_the_command(fakes, link_to, result, error, words):
+    fake = fakes()
+    link = link_to(fake)
+    fake.ack_override[protocol.MAV_CMD_TDCR_HOME] = result
+    with pytest.raises(error) as err:
+        link.home()
+    assert "MAV_CMD_TDCR_HOME" in str(err.value) and words in str(err.value)
+    assert "controller 0" in str(err.value)
+    assert err.value.result == result
+
+
+def test_lost_commands_are_retried_with_confirmation(fakes, link_to):
+    fake = fakes()
+    link = link_to(fake)
+    fake.commands.clear()
+    fake.drop_commands = 2
+    link.controllers[0].commands.send(protocol.MAV_CMD_TDCR_CLEAR_FAULTS, [0], timeout=0.1, retries=3)
+    fake.drop_commands = 100
+    with pytest.raises(CommandTimeout, match="no COMMAND_ACK for MAV_CMD_TDCR_ESTOP after 2 tries"):
+        link.controllers[0].commands.send(protocol.MAV_CMD_TDCR_ESTOP, timeout=0.05, retries=1)
+
+
+def test_params_list_get_set_save(fakes, link_to):
+    fake = fakes()
+    params = link_to(fake).controllers[0].params
+    listed = params.list()
+    assert list(listed) == ["WDG_TIMEOUT_MS", "PID_KP", "SEGMENT", "TELEM_HZ"]
+    assert listed["WDG_TIMEOUT_MS"].value == 300 and isinstance(listed["WDG_TIMEOUT_MS"].value, int)
+    assert params.get("PID_KP").value == pytest.approx(2.5)
+    assert params.set("PID_KP", 3.25).value == pytest.approx(3.25)
+    assert params.set("WDG_TIMEOUT_MS", 250).value == 250
+    assert fake.params["WDG_TIMEOUT_MS"] == (250.0, 6)
+    with pytest.raises(ParamError, match="not an integer"):
+        params.set("WDG_TIMEOUT_MS", 2.5)
+    with pytest.raises(ParamError, match="keeps 100"):
+        params.set("PID_KP", 500.0)  # the controller clamps it
+    fake.drop_param_sets = 1
+    assert params.set("PID_KP", 4.0).value == pytest.approx(4.0)  # retried
+    params.timeout = 0.05
+    with pytest.raises(ParamError, match="no parameter 'NOPE'"):
+        params.get("NOPE")
+    params.save()
+    assert fake.saved_params["PID_KP"] == (4.0, 9)
+
+
+def test_link_loss_names_the_silent_controller(fakes, link_to):
+    a, b = fakes(index=0, segments=(0,)), fakes(index=1, segments=(1,))
+    link = link_to(a, b)
+    link.check_alive(timeout=0.5)
+    b.silent = True
+    time.sleep(0.4)
+    assert [c.component_id for c in link.lost(timeout=0.3)] == [26]
+    with pytest.raises(LinkLostError, match="controller 1 \\(segment 1\\)") as err:
+        link.check_alive(timeout=0.3)
+    assert err.value.lost == (26,)
+
+
+def test_telemetry_keeps_the_latest_state_per_segment(fakes, link_to):
+    link = link_to(fakes(index=0, segments=(0, 1)))
+    assert link.telemetry.wait(lambda t: set(t.cable_states) == {0, 1} and t.statuses, 1.0)
+    states = link.telemetry.newest_cable_states()
+    assert states[1].length == pytest.approx((0.44,) * 3)
+    first = states[0].received
+    assert link.telemetry.wait(lambda t: t.cable_states[0].received > first, 1.0)
+
+
+def test_gcs_heartbeat_reaches_controllers_every_second(fakes, link_to):
+    fake = fakes()
+    seen = []
+    link = link_to(fake)
+    original = fake._handle
+    fake._handle = lambda msg: (seen.append(time.monotonic()) if msg.get_type() == "HEARTBEAT" else None,
+                                original(msg))
+    time.sleep(1.2)
+    assert len(seen) >= 1
+    link.close()
+
+
+def test_stop_all_estops_every_controller_even_if_one_refuses(fakes, link_to):
+    a, b = fakes(index=0, segments=(0,)), fakes(index=1, segments=(1,))
+    link = link_to(a, b)
+    a.ack_override[protocol.MAV_CMD_TDCR_ESTOP] = 4
+    problems = link.stop_all(estop=True)
+    assert len(problems) == 1 and "controller 0" in problems[0]
+    assert b.state == 5  # ESTOP
+    with pytest.raises(CommandError):
+        link.estop()

@@ -1,0 +1,72 @@
+"""TIMESYNC clock mapping: offset and rate fitted from round trips, slow round trips ignored."""
+
+import random
+import time
+
+import pytest
+
+from fake_controller import FakeController
+from tdcr.errors import LinkError
+from tdcr.link import ClockMap, ClockSample, RobotLink
+from tdcr.link.params import (ENCODE_BYTEWISE, ENCODE_C_CAST, decode_value, encode_value,
+                              encoding_from_capabilities)
+
+
+def test_clock_map_fits_offset_and_rate_and_ignores_delayed_replies():
+    rng = random.Random(4)
+    rate, offset = 10.0, 5000.0  # a sim 10x faster than real time, booted long ago
+    clock = ClockMap()
+    for i in range(30):
+        host = 100.0 + 0.05 * i
+        rtt = 0.0004 + rng.uniform(0, 0.0001)
+        skew = rng.uniform(-0.00005, 0.00005)  # the reply's asymmetry, within the round trip
+        if i == 7:
+            rtt, skew = 0.2, 0.09  # one reply stuck in a queue: would bias the fit by 0.9 s
+        clock.add(ClockSample(host=host, controller=offset + rate * (host + skew), rtt=rtt))
+    assert clock.rate == pytest.approx(rate, rel=1e-3)
+    assert clock.to_controller(101.0) == pytest.approx(offset + rate * 101.0, abs=2e-3)
+    assert clock.to_host(clock.to_controller(103.3)) == pytest.approx(103.3)
+
+
+def test_clock_map_with_one_sample_assumes_real_time():
+    clock = ClockMap()
+    clock.add(ClockSample(host=1.0, controller=50.0, rtt=0.001))
+    assert clock.rate == 1.0 and clock.to_controller(2.0) == pytest.approx(51.0)
+
+
+@pytest.mark.parametrize("scale", [1.0, 8.0])
+def test_sync_against_a_controller_clock_running_fast(scale):
+    with FakeController(time_scale=scale, clock_offset=777.0) as fake:
+        with RobotLink.connect([fake.connection], timeout=2.0) as link:
+            clock = link.controllers[0].clock
+            clock.sync(rounds=10, interval=0.01)
+            assert clock.map.rate == pytest.approx(scale, rel=0.02)
+            # Where it matters: the controller time a setpoint is stamped with, 0.1 s ahead.
+            ahead = time.monotonic() + 0.1
+            predicted = clock.map.to_controller(ahead)
+            time.sleep(0.1)
+            assert predicted == pytest.approx(fake.now(), abs=0.003 * scale)
+
+
+def test_sync_without_answers_is_an_error():
+    with FakeController() as fake:
+        fake.answer_timesync = False
+        with RobotLink.connect([fake.connection], timeout=2.0, sync_clocks=False) as link:
+            with pytest.raises(LinkError, match="no answer to TIMESYNC"):
+                link.controllers[0].clock.sync(rounds=2, timeout=0.05)
+
+
+@pytest.mark.parametrize("ptype, value", [(6, 300), (6, -7), (2, -3), (1, 200), (5, 4000000000), (4, -300)])
+def test_integer_params_round_trip_in_both_encodings(ptype, value):
+    for encoding in (ENCODE_BYTEWISE, ENCODE_C_CAST):
+        wire = encode_value(value, ptype, encoding)
+        assert decode_value(wire, ptype, encoding) == value
+
+
+def test_bytewise_puts_the_integer_bits_in_the_float():
+    import struct
+    assert struct.pack("<f", encode_value(1, 6, ENCODE_BYTEWISE)) == b"\x01\x00\x00\x00"
+    assert encode_value(1, 6, ENCODE_C_CAST) == 1.0
+    assert encode_value(0.5, 9, ENCODE_BYTEWISE) == 0.5
+    assert encoding_from_capabilities(16) == ENCODE_BYTEWISE
+    assert encoding_from_capabilities(131072) == ENCODE_C_CAST
