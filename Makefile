@@ -19,7 +19,7 @@ PIO_PREP := $(VPY) tools/pio_offline.py
 endif
 PIO := $(PIO_ENV) $(VENV)/bin/pio
 
-.PHONY: all venv deps demo test test-host test-firmware test-system bench fuzz protocol docs clean
+.PHONY: all venv deps demo test test-host test-firmware test-system bench fuzz protocol sim clean
 
 all: test
 
@@ -50,8 +50,17 @@ test-host: $(STAMP) protocol
 	$(VPY) -m pytest -q tests/host
 
 test-firmware: $(STAMP) protocol
+	@$(PYTHON) tools/check_deps.py --require firmware
 	$(PIO_PREP)
 	$(PIO) test -e native
+
+# The SITL firmware (one process per controller, started by `tdcr sim start`).
+sim: $(STAMP) protocol
+	$(PIO_PREP)
+	$(PIO) run -s -e sim
+
+test-system: $(STAMP) sim
+	$(VPY) -m pytest -q tests/system
 
 bench: $(STAMP) protocol
 	$(VPY) bench/run.py
