@@ -162,7 +162,7 @@ def generate(xml_path, out, upstream, includes, digest):
 def locked(out):
     """One generator at a time per output folder (make -j, PlatformIO and pytest may all call it)."""
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".lock", "w") as f:
+    with open(out / ".lock", "a") as f:  # "a": taking the lock must not touch the file
         try:
             import fcntl
             fcntl.flock(f, fcntl.LOCK_EX)
