@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import pathlib
+import re
 import time
 
 from tdcr.errors import UsageError
@@ -37,6 +38,7 @@ def register(subparsers) -> None:
         )
 
     fk = sub.add_parser("fk", help="forward kinematics from arcs or cable lengths")
+    _accept_negative_lists(fk)
     robot_option(fk)
     source = fk.add_mutually_exclusive_group(required=True)
     source.add_argument(
@@ -51,6 +53,7 @@ def register(subparsers) -> None:
     fk.set_defaults(func=run_fk)
 
     ik = sub.add_parser("ik", help="inverse kinematics for a tip position")
+    _accept_negative_lists(ik)
     robot_option(ik)
     ik.add_argument("--position", required=True, metavar="X,Y,Z", help="tip target (m)")
     ik.add_argument(
@@ -73,6 +76,16 @@ def register(subparsers) -> None:
 
 
 # --- input parsing --------------------------------------------------------------------------
+
+
+def _accept_negative_lists(parser: argparse.ArgumentParser) -> None:
+    """Let `--position -0.1,0,0.2` mean a value, not an unknown option.
+
+    argparse only treats plain negative numbers ("-0.1") as values; a comma list starting with
+    a minus looks like an option to it. None of our options starts with "-<digit>", so widen
+    its (private, but stable since Python 3.2) matcher on these parsers.
+    """
+    parser._negative_number_matcher = re.compile(r"^-\.?\d")
 
 
 def parse_numbers(text: str, option: str, count: int | None = None) -> list[float]:
