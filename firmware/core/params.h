@@ -75,7 +75,7 @@ enum {
     X(PID_D_HZ, PARAM_FLOAT, 0, 20.0f, 0.0f, 500.0f)                                 \
     X(PID_KFF, PARAM_FLOAT, 0, 0.175f, 0.0f, 100.0f)                                 \
     X(PID_OUT_MAX, PARAM_FLOAT, 0, 1.0f, 0.0f, 1.0f)                                 \
-    X(PID_SLEW, PARAM_FLOAT, 0, 10.0f, 0.01f, 100000.0f)                             \
+    X(PID_SLEW, PARAM_FLOAT, 0, 50.0f, 0.01f, 100000.0f)                             \
     X(PID_FRICTION, PARAM_FLOAT, 0, 0.05f, 0.0f, 1.0f)                               \
     X(PID_TOL_MM, PARAM_FLOAT, 0, 0.05f, 0.0f, 10.0f)                                \
     PARAM_ACTUATOR(1) PARAM_ACTUATOR(2) PARAM_ACTUATOR(3)                            \

@@ -2,6 +2,7 @@
 #include "core/setpoint.h"
 
 #include <math.h>
+#include <stddef.h>
 
 static setpoint_t *item(setpoint_queue_t *q, uint8_t i)
 {
@@ -17,7 +18,9 @@ void setpoint_queue_reset(setpoint_queue_t *q, uint8_t actuator_count, uint64_t 
     q->anchor.time_us = now_us;
     for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
         q->anchor.position_mm[i] = i < q->actuator_count ? position_mm[i] : 0.0f;
+        q->anchor.velocity_mm_s[i] = 0.0f;
     }
+    q->anchor.velocity_valid = false;
 }
 
 /* Fill out with the validated (and within-tolerance clamped) positions; false if invalid. */
@@ -26,6 +29,9 @@ static bool validate(const setpoint_queue_t *q, const setpoint_t *sp,
 {
     for (uint8_t i = 0; i < q->actuator_count; i++) {
         float x = sp->position_mm[i];
+        if (sp->velocity_valid && !isfinite(sp->velocity_mm_s[i])) {
+            return false;
+        }
         if (!isfinite(x) || x < limits->min_mm[i] - limits->tolerance_mm ||
             x > limits->max_mm[i] + limits->tolerance_mm) {
             return false;
@@ -45,6 +51,10 @@ setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
         return SETPOINT_REJECTED_INVALID;
     }
     clean.time_us = sp->time_us;
+    clean.velocity_valid = sp->velocity_valid;
+    for (uint8_t i = 0; i < q->actuator_count; i++) {
+        clean.velocity_mm_s[i] = sp->velocity_valid ? sp->velocity_mm_s[i] : 0.0f;
+    }
     if (clean.time_us <= now_us) {
         clean.time_us = now_us;
         q->late++;
@@ -52,10 +62,12 @@ setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
     /* Re-anchor at the current target: the interpolation line through "now" is unchanged,
      * and a plan restart below then continues from where the target really is. */
     float current[MAX_ACTUATORS];
-    setpoint_queue_sample(q, now_us, current);
+    float current_velocity[MAX_ACTUATORS];
+    setpoint_queue_sample(q, now_us, current, current_velocity);
     q->anchor.time_us = now_us;
     for (uint8_t i = 0; i < q->actuator_count; i++) {
         q->anchor.position_mm[i] = current[i];
+        q->anchor.velocity_mm_s[i] = current_velocity[i];
     }
     /* A plan restart: drop queued points that are not before the new one. */
     while (q->count > 0 && item(q, (uint8_t)(q->count - 1))->time_us >= clean.time_us) {
@@ -71,7 +83,8 @@ setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
     return SETPOINT_ACCEPTED;
 }
 
-void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float out[])
+void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float position_mm[],
+                           float velocity_mm_s[])
 {
     while (q->count > 0 && item(q, 0)->time_us <= now_us) {
         q->anchor = *item(q, 0);
@@ -80,18 +93,39 @@ void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float out[])
     }
     if (q->count == 0) {
         for (uint8_t i = 0; i < q->actuator_count; i++) {
-            out[i] = q->anchor.position_mm[i];
+            position_mm[i] = q->anchor.position_mm[i];
+            if (velocity_mm_s != NULL) {
+                velocity_mm_s[i] = 0.0f;
+            }
         }
         return;
     }
     const setpoint_t *next = item(q, 0);
     /* Here anchor.time_us <= now_us < next->time_us, so the span is > 0. */
-    float fraction = (float)(now_us - q->anchor.time_us) /
-                     (float)(next->time_us - q->anchor.time_us);
+    float span_s = (float)(next->time_us - q->anchor.time_us) * 1e-6f;
+    float fraction = (float)(now_us - q->anchor.time_us) * 1e-6f / span_s;
     for (uint8_t i = 0; i < q->actuator_count; i++) {
         float a = q->anchor.position_mm[i];
-        out[i] = a + fraction * (next->position_mm[i] - a);
+        position_mm[i] = a + fraction * (next->position_mm[i] - a);
+        if (velocity_mm_s != NULL) {
+            float va = q->anchor.velocity_mm_s[i];
+            velocity_mm_s[i] = next->velocity_valid
+                                   ? va + fraction * (next->velocity_mm_s[i] - va)
+                                   : (next->position_mm[i] - a) / span_s;
+        }
     }
+}
+
+void setpoint_queue_flush(setpoint_queue_t *q, uint64_t now_us)
+{
+    float current[MAX_ACTUATORS];
+    setpoint_queue_sample(q, now_us, current, NULL);
+    setpoint_queue_reset(q, q->actuator_count, now_us, current);
+}
+
+const setpoint_t *setpoint_queue_last(const setpoint_queue_t *q)
+{
+    return q->count > 0 ? &q->items[(q->head + q->count - 1) % SETPOINT_QUEUE_LEN] : &q->anchor;
 }
 
 uint8_t setpoint_queue_depth(const setpoint_queue_t *q)

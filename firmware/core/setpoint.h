@@ -18,6 +18,8 @@
 typedef struct {
     uint64_t time_us;
     float position_mm[MAX_ACTUATORS];
+    float velocity_mm_s[MAX_ACTUATORS];  /* feed-forward at time_us, if velocity_valid       */
+    bool velocity_valid;                 /* else the slope of the interpolation is used     */
 } setpoint_t;
 
 typedef enum {
@@ -54,8 +56,17 @@ void setpoint_queue_reset(setpoint_queue_t *q, uint8_t actuator_count, uint64_t 
 setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
                                       const setpoint_limits_t *limits, uint64_t now_us);
 
-/* Target positions at now_us into out (actuator_count values); consumes points now past. */
-void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float out[]);
+/* Target positions and velocities at now_us (actuator_count values each; velocity may be
+ * NULL); consumes points now past. With no point ahead the target holds still. */
+void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float position_mm[],
+                           float velocity_mm_s[]);
+
+/* Drop every queued point and hold the current target (TDCR_SETPOINT_FLAGS_CLEAR_QUEUE,
+ * watchdog hold). */
+void setpoint_queue_flush(setpoint_queue_t *q, uint64_t now_us);
+
+/* Time of the newest queued point, or of the anchor when the queue is empty. */
+const setpoint_t *setpoint_queue_last(const setpoint_queue_t *q);
 
 /* Points still waiting (not yet reached). */
 uint8_t setpoint_queue_depth(const setpoint_queue_t *q);
