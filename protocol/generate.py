@@ -141,7 +141,10 @@ def generate(xml_path, out, upstream, includes, digest):
         xml_dir.mkdir()
         for name in includes:
             shutil.copyfile(upstream / name, xml_dir / name)
-        parsed, _ = xmlcheck.validate(xml_path, xml_dir, upstream / "all.xml")
+        parsed, schema_checked = xmlcheck.validate(xml_path, xml_dir, upstream / "all.xml")
+        if not schema_checked:
+            print("generate.py: warning: lxml is not installed, so the MAVLink schema check was skipped "
+                  "(mavparse and the tdcr checks ran)", file=sys.stderr)
         local = xml_dir / "tdcr.xml"
         shutil.copyfile(xml_path, local)
         hash_value = dialect_hash.from_mavxml(parsed)

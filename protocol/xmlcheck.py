@@ -59,6 +59,14 @@ def check_schema(path):
     return True
 
 
+def mavlink_units():
+    """The unit names mavschema.xsd allows (read without lxml, so units are checked either way)."""
+    ns = {"xs": "http://www.w3.org/2001/XMLSchema"}
+    root = ET.parse(mavgen.schemaFile).getroot()
+    unit_type = root.find("xs:simpleType[@name='SI_Unit']", ns)
+    return {e.get("value") for e in unit_type.iter("{http://www.w3.org/2001/XMLSchema}enumeration")}
+
+
 def parse(path):
     """mavparse's view of one file (its own checks included), as a MAVXML."""
     try:
@@ -84,9 +92,13 @@ def check_rules(path, xml):
                                f"message {m.name}: id {m.id} is outside the tdcr block {MSG_BLOCK[0]}-{MSG_BLOCK[1]}")
         if not m.description.strip():
             raise DialectError(path, m.linenumber, f"message {m.name}: no description")
+        units = mavlink_units()
         for f in m.fields:
             if not f.description.strip():
                 raise DialectError(path, m.linenumber, f"message {m.name}: field {f.name} has no description")
+            if f.units and f.units.strip("[]") not in units:
+                raise DialectError(path, m.linenumber, f"message {m.name}: field {f.name}: unit {f.units.strip('[]')!r} "
+                                                       "is not a MAVLink unit (mavschema.xsd)")
     for e in xml.enum:
         if e.name != "MAV_CMD" and not e.name.startswith("TDCR_"):
             raise DialectError(path, e.linenumber, f"enum {e.name}: custom enums must be named TDCR_* (or extend MAV_CMD)")

@@ -81,7 +81,7 @@ BROKEN = [
     ("syntax", lambda s: s.replace("</messages>", ""), "XML syntax error"),
     ("id outside block", lambda s: s.replace('id="31101"', 'id="500"'), "id 500 is outside the tdcr block"),
     ("duplicate id", lambda s: s.replace('id="31101"', 'id="31100"'), "Duplicate message id 31100"),
-    ("unknown type", lambda s: s.replace('type="uint32_t" name="seq"', 'type="uint33_t" name="seq"'), "schema"),
+    ("unknown type", lambda s: s.replace('type="uint32_t" name="seq"', 'type="uint33_t" name="seq"'), "uint33_t"),
     ("unknown unit", lambda s: s.replace('units="c%"', 'units="percent"'), "not a MAVLink unit"),
     ("command outside block", lambda s: s.replace('value="31102" name="MAV_CMD_TDCR_ESTOP"', 'value="31010" name="MAV_CMD_TDCR_ESTOP"'),
      "outside the tdcr command block"),
