@@ -128,7 +128,8 @@ def run_mavgen(language, output, xml_file):
     with contextlib.redirect_stdout(log):
         ok = mavgen.mavgen(opts, [str(xml_file)])
     if not ok:
-        raise SystemExit(f"{xml_file}: mavgen {language} failed: {log.getvalue().strip().splitlines()[-1:]}")
+        last = (log.getvalue().strip().splitlines() or ["no message"])[-1]
+        raise SystemExit(f"{xml_file}: mavgen {language} failed: {last}")
 
 
 def generate(xml_path, out, upstream, includes, digest):

@@ -40,7 +40,8 @@ def check_syntax(path):
     try:
         ET.parse(path)
     except ET.ParseError as err:
-        raise DialectError(path, err.position[0], f"XML syntax error: {err.msg if hasattr(err, 'msg') else err}") from None
+        problem = str(err).rsplit(": line", 1)[0]  # the line is already in front
+        raise DialectError(path, err.position[0], f"XML syntax error: {problem}") from None
 
 
 def check_schema(path):
