@@ -19,7 +19,7 @@ PIO_PREP := $(VPY) tools/pio_offline.py
 endif
 PIO := $(PIO_ENV) $(VENV)/bin/pio
 
-.PHONY: all venv deps demo test test-host test-firmware test-system bench fuzz protocol sim clean
+.PHONY: all venv deps demo test test-host test-firmware test-system bench fuzz protocol docs sim clean
 
 all: test
 
@@ -40,6 +40,10 @@ deps:
 
 protocol: $(STAMP)
 	$(VPY) protocol/generate.py --out $(BUILD)/mavlink
+
+# docs/protocol.md's reference part is generated from the XML (a host test checks it is current).
+docs: $(STAMP)
+	$(VPY) protocol/make_docs.py
 
 demo: $(STAMP) protocol
 	$(VENV)/bin/tdcr kin demo
