@@ -244,7 +244,6 @@ def run_demo(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from tdcr.kinematics.chain import ChainModel
     from tdcr.kinematics.plot import plot_planar_shapes
 
     console = Console()

@@ -152,12 +152,13 @@ class JointLimits:
 
     def linearized_violations(
         self, q: Sequence[float], trial: Sequence[float]
-    ) -> tuple[list[list[float]], list[float]]:
-        """The limits `trial` breaks, linearized at q: rows n over the free joints and gaps g
-        such that n . (x - q) = g puts x (to first order) just inside each broken bound."""
+    ) -> dict[tuple[str, int], tuple[list[float], float]]:
+        """The limits `trial` breaks, linearized at q, keyed by (kind, index): a row n over the
+        free joints and a gap g such that n . (x - q) = g puts x (to first order) just inside
+        the broken bound."""
         free = self.free
         position = {i: col for col, i in enumerate(free)}
-        normals, gaps = [], []
+        broken: dict[tuple[str, int], tuple[list[float], float]] = {}
         for k, seg in enumerate(self.segments):
             i = 3 * k
             theta_trial = math.hypot(trial[i], trial[i + 1])
@@ -171,14 +172,13 @@ class JointLimits:
                 row[position[i + 1]] = ref_v / ref_t
                 if seg.extensible:
                     row[position[i + 2]] = -seg.max_curvature
-                normals.append(row)
-                gaps.append(seg.max_curvature * q[i + 2] * (1.0 - 2 * _INSIDE_REL) - theta)
+                gap = seg.max_curvature * q[i + 2] * (1.0 - 2 * _INSIDE_REL) - theta
+                broken["curvature", k] = (row, gap)
             if seg.extensible and not seg.length_min <= trial[i + 2] <= seg.length_max:
                 row = [0.0] * len(free)
                 row[position[i + 2]] = 1.0
                 bound = seg.length_min if trial[i + 2] < seg.length_min else seg.length_max
-                normals.append(row)
-                gaps.append(bound - q[i + 2])
+                broken["length", k] = (row, bound - q[i + 2])
         trial_lengths = self.model.cables(trial)
         lengths = None
         for j, (length, lo, hi) in enumerate(zip(trial_lengths, self.cable_min, self.cable_max)):
@@ -187,10 +187,9 @@ class JointLimits:
             if lengths is None:
                 lengths = self.model.cables(q)
             grad = self.model.cable_gradient(q, j)
-            normals.append([grad[i] for i in free])
             bound = hi - 2 * _INSIDE_M if length > hi else lo + 2 * _INSIDE_M
-            gaps.append(bound - lengths[j])
-        return normals, gaps
+            broken["stroke", j] = ([grad[i] for i in free], bound - lengths[j])
+        return broken
 
     def toward_feasible(self, feasible_q: Sequence[float], q: Sequence[float]) -> list[float]:
         """The point farthest along feasible_q -> q that is still feasible (bisection)."""

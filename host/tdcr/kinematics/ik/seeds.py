@@ -7,6 +7,7 @@ A start a few millimetres from the solution lets the refiner finish in a handful
 
 from __future__ import annotations
 
+import heapq
 import math
 from typing import Sequence
 
@@ -30,41 +31,35 @@ class SeedTable:
         volume = float(np.prod(np.maximum(span, 1e-3)))
         self.voxel = (volume * 0.25 * per_voxel / size) ** (1.0 / 3.0)
         self.q = q.tolist()
-        self.tips = tips.tolist()
         self._tips_array = tips
-        self.cells: dict[tuple[int, int, int], list[int]] = {}
+        # Each cell holds (x, y, z, index) tuples so a lookup scores candidates without
+        # indexing back into the table: this lookup is a third of a typical solve.
+        self.cells: dict[tuple[int, int, int], list[tuple[float, float, float, int]]] = {}
         keys = np.floor(tips / self.voxel).astype(int).tolist()
-        for index, key in enumerate(keys):
+        for index, (key, tip) in enumerate(zip(keys, tips.tolist())):
             bucket = self.cells.setdefault(tuple(key), [])
             if len(bucket) < per_voxel:
-                bucket.append(index)
+                bucket.append((tip[0], tip[1], tip[2], index))
+        self._neighbourhood = [
+            (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+        ]
 
     def nearest(self, target: Sequence[float], count: int) -> list[list[float]]:
-        """Up to `count` stored configurations with tips near the target, nearest first."""
+        """Up to `count` stored configurations with tips near the target, nearest first.
+
+        Looks in the target's voxel and its 26 neighbours; far from every sample (e.g. an
+        unreachable target) it falls back to a full search.
+        """
         h = self.voxel
-        cx, cy, cz = (math.floor(c / h) for c in target)
-        found: list[int] = []
-        for reach in (0, 1, 2):
-            if reach:
-                found = []
-                rng_ = range(-reach, reach + 1)
-                for i in rng_:
-                    for j in rng_:
-                        for k in rng_:
-                            found += self.cells.get((cx + i, cy + j, cz + k), ())
-            else:
-                found = list(self.cells.get((cx, cy, cz), ()))
-            if len(found) >= count:
-                break
-        if len(found) < count:
-            # Far from every sample (e.g. an unreachable target): a full nearest search.
-            d2 = ((self._tips_array - np.asarray(target, dtype=float)) ** 2).sum(axis=1)
-            found = np.argsort(d2)[:count].tolist()
         tx, ty, tz = target
-
-        def distance2(index: int) -> float:
-            x, y, z = self.tips[index]
-            return (x - tx) ** 2 + (y - ty) ** 2 + (z - tz) ** 2
-
-        found.sort(key=distance2)
-        return [self.q[i] for i in found[:count]]
+        cx, cy, cz = math.floor(tx / h), math.floor(ty / h), math.floor(tz / h)
+        cells = self.cells
+        scored = [
+            ((x - tx) ** 2 + (y - ty) ** 2 + (z - tz) ** 2, index)
+            for i, j, k in self._neighbourhood
+            for x, y, z, index in cells.get((cx + i, cy + j, cz + k), ())
+        ]
+        if len(scored) < count:
+            d2 = ((self._tips_array - np.asarray(target, dtype=float)) ** 2).sum(axis=1)
+            return [self.q[i] for i in np.argsort(d2)[:count].tolist()]
+        return [self.q[index] for _, index in heapq.nsmallest(count, scored)]

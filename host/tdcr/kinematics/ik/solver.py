@@ -21,6 +21,8 @@ from tdcr.kinematics.limits import JointLimits
 from tdcr.robot import Robot
 
 DEFAULT_TOLERANCE = 1e-6  # m
+# Iterations an attempt may take to cut its error by 4 before the next guess is tried.
+_PATIENCE = 3
 
 
 @dataclass(frozen=True)
@@ -97,12 +99,21 @@ class IKSolver:
                 guesses = self.seeds.nearest(target, max_attempts - attempts)
                 continue
             attempts += 1
-            result = refine(self.model, self.limits, target, guesses.pop(0), tolerance, max_iterations)
+            result = refine(
+                self.model, self.limits, target, guesses.pop(0), tolerance, max_iterations,
+                patience=_PATIENCE,
+            )
             iterations += result.iterations
             if best is None or result.error < best.error:
                 best = result
             if best.error <= tolerance:
                 break
+        if best.error > tolerance:
+            # Every hopeful attempt gave up or missed: the target is likely out of reach, so
+            # let the best one run to its (constrained) minimum: the nearest pose.
+            result = refine(self.model, self.limits, target, best.q, tolerance, max_iterations)
+            iterations += result.iterations
+            best = result if result.error < best.error else best
         cables = self.model.cables(best.q)
         return IKResult(
             bends=unflatten(best.q),

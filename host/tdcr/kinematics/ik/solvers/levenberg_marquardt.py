@@ -27,6 +27,7 @@ _LAMBDA_FLOOR = 1e-14
 _LAMBDA_CEILING = 1e4  # beyond this the steps are ~0: a constrained or unconstrained minimum
 _SHRINK, _GROW = 0.1, 10.0
 _STALL = 1e-15  # relative cost decrease below which an accepted step counts as no progress
+_PROGRESS = 0.25  # error factor a hopeful attempt must achieve within `patience` iterations
 
 
 @dataclass
@@ -98,18 +99,19 @@ def _bounded_step(cols, e, lam, normals, gaps):
     if k >= m:
         return None
     gram = [[sum(x * y for x, y in zip(na, nb)) for nb in normals] for na in normals]
-    z = _solve(gram, list(gaps))
-    if z is None:
-        return None
+    jn = [[sum(cols[i][r] * normals[a][i] for i in range(m)) for a in range(k)] for r in range(3)]
+    if k == 1:  # the usual case: one limit in the way, and G^-1 is a division
+        if gram[0][0] <= 0.0:
+            return None
+        z = [gaps[0] / gram[0][0]]
+        w = [[jn[r][0] / gram[0][0]] for r in range(3)]
+    else:
+        z = _solve(gram, list(gaps))
+        w = [_solve(gram, jn[r]) for r in range(3)]
+        if z is None or any(row is None for row in w):
+            return None
     dq_p = [sum(normals[a][i] * z[a] for a in range(k)) for i in range(m)]
     # J P, column by column: col_i - sum_a (J N^T G^-1)_a n_a[i]
-    jn = [[sum(cols[i][r] * normals[a][i] for i in range(m)) for a in range(k)] for r in range(3)]
-    w = []
-    for r in range(3):
-        sol = _solve(gram, jn[r])
-        if sol is None:
-            return None
-        w.append(sol)
     jp_cols = [
         tuple(cols[i][r] - sum(w[r][a] * normals[a][i] for a in range(k)) for r in range(3))
         for i in range(m)
@@ -121,6 +123,31 @@ def _bounded_step(cols, e, lam, normals, gaps):
     return [p + t for p, t in zip(dq_p, tangent)]
 
 
+def _step_along_limits(limits, q, trial, cols, e, lam):
+    """Redo a step that broke limits: add broken limits to the active set one at a time (a
+    limit broken by the free step is often satisfied once another one is respected, and each
+    active limit costs a degree of freedom), then project what is left exactly."""
+    active: dict = {}
+    for _ in range(len(cols) - 1):
+        broken = limits.linearized_violations(q, trial)
+        new = [key for key in broken if key not in active]
+        if not new:
+            break  # only active limits, broken to second order: projection's job
+        active[new[0]] = broken[new[0]]
+        bounded = _bounded_step(
+            cols, e, lam, [n for n, _ in active.values()], [g for _, g in active.values()]
+        )
+        if bounded is None:
+            break
+        trial = list(q)
+        for i, d in zip(limits.free, bounded):
+            trial[i] += d
+        if limits.feasible(trial):
+            return trial
+    # Limits curve away from their linearization: finish the job exactly.
+    return limits.project(trial)
+
+
 def refine(
     model: ChainModel,
     limits: JointLimits,
@@ -128,8 +155,14 @@ def refine(
     q: list[float],
     tolerance: float,
     max_iterations: int,
+    patience: int | None = None,
 ) -> Refinement:
-    """Move a feasible q toward a tip position; stops at tolerance, a minimum, or the budget."""
+    """Move a feasible q toward a tip position; stops at tolerance, a minimum, or the budget.
+
+    With `patience`, also gives up when the error has not shrunk by _PROGRESS within that many
+    iterations: converging steps shrink it far faster, so slow progress means a crawl along
+    limits toward a local minimum, and a fresh start is cheaper than the crawl.
+    """
     free = limits.free
     tx, ty, tz = target
     p, _, jp, _ = model.tip(q)
@@ -141,7 +174,11 @@ def refine(
     lam = _LAMBDA_START * scale
     iterations = 0
     stalls = 0
+    costs = []  # cost before each iteration, for the patience test
     while cost > goal and iterations < max_iterations:
+        costs.append(cost)
+        if patience and len(costs) > patience and cost > costs[-1 - patience] * _PROGRESS ** 2:
+            break
         iterations += 1
         dq = _free_step(cols, e, lam)
         trial = None
@@ -150,15 +187,7 @@ def refine(
             for i, d in zip(free, dq):
                 trial[i] += d
             if not limits.feasible(trial):
-                normals, gaps = limits.linearized_violations(q, trial)
-                bounded = _bounded_step(cols, e, lam, normals, gaps)
-                if bounded is not None:
-                    trial = list(q)
-                    for i, d in zip(free, bounded):
-                        trial[i] += d
-                if not limits.feasible(trial):
-                    # Limits curve away from their linearization: finish the job exactly.
-                    trial = limits.project(trial)
+                trial = _step_along_limits(limits, q, trial, cols, e, lam)
         if trial is None:
             lam *= _GROW
             if lam > _LAMBDA_CEILING * scale:
