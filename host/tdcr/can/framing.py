@@ -101,6 +101,13 @@ class CanFrame(NamedTuple):
     data: bytes
 
 
+def classic_frame_bits(dlc: int, extended: bool = True) -> int:
+    """Bits one classic CAN data frame occupies on the bus, worst-case bit stuffing, with the
+    3-bit interframe space (docs/can.md, "Bus load"). 8 data bytes: 160 (extended), 135 (standard)."""
+    stuffed = (54 if extended else 34) + 8 * dlc  # SOF .. CRC: the part bit stuffing applies to
+    return stuffed + (stuffed - 1) // 4 + 13       # + CRC delimiter, ACK slot+delimiter, EOF, IFS
+
+
 def priority_for_msgid(msgid: int) -> int:
     return PRIORITY_BY_MSGID.get(msgid, PRIORITY_OTHER)
 
