@@ -20,6 +20,9 @@ static const char *fault_name(fault_mask_t bit)
     case FAULT_LOOP_OVERRUN: return "loop overrun";
     case FAULT_HW_WATCHDOG_RESET: return "hw watchdog reset";
     case FAULT_CONFIG_INVALID: return "config invalid";
+    case FAULT_HOMING_FAILED: return "homing failed";
+    case FAULT_PARAM_STORE_WRITE: return "param save failed";
+    case FAULT_ESTOP: return "E-STOP";
     default: return "fault";
     }
 }
@@ -230,9 +233,7 @@ void controller_estop(controller_t *c, uint64_t now_us)
 {
     stop_outputs(c);
     hold_measured(c, now_us);
-    if (c->state != CTRL_ESTOP) {
-        events_post(EVENT_CRITICAL, "E-STOP");
-    }
+    controller_raise(c, FAULT_ESTOP, "commanded");
     c->state = CTRL_ESTOP;
 }
 
@@ -365,7 +366,7 @@ static void run_armed(controller_t *c, uint64_t now_us, float dt_s)
 static void run_homing(controller_t *c, uint64_t now_us, float dt_s)
 {
     if (now_us - c->homing_started_us > c->settings.home_timeout_us) {
-        controller_raise(c, FAULT_STROKE_LIMIT, "homing timed out");
+        controller_raise(c, FAULT_HOMING_FAILED, "timed out");
         return;
     }
     bool all_done = true;
@@ -381,7 +382,7 @@ static void run_homing(controller_t *c, uint64_t now_us, float dt_s)
                 float stroke = a->config.max_mm - a->config.min_mm;
                 if (-actuator_position_mm(a) > stroke + 2.0f * c->settings.limit_tolerance_mm +
                                                    a->config.jump_mm) {
-                    controller_raise(c, FAULT_STROKE_LIMIT, "no end stop within the stroke");
+                    controller_raise(c, FAULT_HOMING_FAILED, "no end stop within the stroke");
                     return;
                 }
                 if (actuator_home_step(a, now_us)) {

@@ -22,6 +22,9 @@ enum {
     FAULT_NOT_HOMED = 1u << 8,          /* condition, not latched: positions unreferenced   */
     FAULT_HW_WATCHDOG_RESET = 1u << 9,  /* last reset came from the hardware watchdog       */
     FAULT_CONFIG_INVALID = 1u << 10,    /* parameters inconsistent: outputs stay off        */
+    FAULT_HOMING_FAILED = 1u << 11,     /* no end stop within the homing travel and time    */
+    FAULT_PARAM_STORE_WRITE = 1u << 12, /* saving parameters failed; old copy kept          */
+    FAULT_ESTOP = 1u << 13,             /* e-stop commanded                                 */
 };
 
 /* Bits that are conditions (recomputed, never latched, not cleared by command). */

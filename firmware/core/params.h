@@ -10,8 +10,7 @@
 #define PARAM_NAME_LEN 16          /* MAVLink param_id: 16 chars, NUL-padded, not terminated */
 
 typedef enum {
-    PARAM_UINT8 = 1,               /* values are MAV_PARAM_TYPE numbers                        */
-    PARAM_INT32 = 6,
+    PARAM_INT32 = 6,               /* values are MAV_PARAM_TYPE numbers (the dialect uses two) */
     PARAM_FLOAT = 9,
 } param_type_t;
 
@@ -34,8 +33,8 @@ enum {
 #define PARAMS_PER_SEGMENT 6
 #define PARAM_ACTUATOR(n)                                                   \
     X(ACT##n##_CABLE0, PARAM_FLOAT, 0, 145.0f, -2000.0f, 2000.0f)           \
-    X(ACT##n##_REV, PARAM_UINT8, PARAM_FLAG_DISARMED, 0, 0, 1)              \
-    X(ACT##n##_ENC_REV, PARAM_UINT8, PARAM_FLAG_DISARMED, 0, 0, 1)          \
+    X(ACT##n##_REV, PARAM_INT32, PARAM_FLAG_DISARMED, 0, 0, 1)              \
+    X(ACT##n##_ENC_REV, PARAM_INT32, PARAM_FLAG_DISARMED, 0, 0, 1)          \
     X(ACT##n##_HOME, PARAM_FLOAT, 0, 220.0f, -2000.0f, 2000.0f)
 #define PARAM_SEGMENT(n)                                                    \
     X(SEG##n##_LENGTH, PARAM_FLOAT, 0, 220.0f, 1.0f, 5000.0f)               \
@@ -43,13 +42,13 @@ enum {
     X(SEG##n##_ANG1, PARAM_FLOAT, 0, 90.0f, -360.0f, 360.0f)                \
     X(SEG##n##_ANG2, PARAM_FLOAT, 0, 210.0f, -360.0f, 360.0f)               \
     X(SEG##n##_ANG3, PARAM_FLOAT, 0, 330.0f, -360.0f, 360.0f)               \
-    X(SEG##n##_SECTIONS, PARAM_UINT8, 0, 7, 0, 100)
+    X(SEG##n##_SECTIONS, PARAM_INT32, 0, 7, 0, 100)
 
 #define PARAM_TABLE                                                                  \
-    X(SYSID, PARAM_UINT8, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 1, 1, 255)        \
-    X(CTRL_INDEX, PARAM_UINT8, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 255, 0, 255) \
-    X(SEG_INDEX, PARAM_UINT8, PARAM_FLAG_DISARMED | PARAM_FLAG_IDENTITY, 255, 0, 255) \
-    X(ACT_COUNT, PARAM_UINT8, PARAM_FLAG_REBOOT, 3, 3, 6)                            \
+    X(SYSID, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 1, 1, 255)        \
+    X(CTRL_INDEX, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 255, 0, 255) \
+    X(SEG_INDEX, PARAM_INT32, PARAM_FLAG_DISARMED | PARAM_FLAG_IDENTITY, 255, 0, 255) \
+    X(ACT_COUNT, PARAM_INT32, PARAM_FLAG_REBOOT, 3, 3, 6)                            \
     X(LOOP_RATE_HZ, PARAM_INT32, PARAM_FLAG_REBOOT, 1000, 100, 2000)                 \
     X(LOOP_OVR_US, PARAM_INT32, 0, 0, 0, 1000000)                                    \
     X(WDG_TIMEOUT_MS, PARAM_INT32, 0, 200, 20, 10000)                                \

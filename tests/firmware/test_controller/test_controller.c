@@ -347,7 +347,7 @@ static void test_homing_without_an_end_stop_fails(void)
         step(1);
     }
     TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
-    TEST_ASSERT_BITS_HIGH(FAULT_STROKE_LIMIT | FAULT_NOT_HOMED, controller_fault_flags(&ctl));
+    TEST_ASSERT_BITS_HIGH(FAULT_HOMING_FAILED | FAULT_NOT_HOMED, controller_fault_flags(&ctl));
     TEST_ASSERT_FALSE(any_output());
 }
 
