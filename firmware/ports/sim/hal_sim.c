@@ -17,6 +17,7 @@
 #define RX_BUFFER_SIZE 8192
 #define TX_BUFFER_SIZE 8192
 #define MAX_PEERS 4
+#define RESET_CAUSE_ENV "TDCR_SIM_RESET_CAUSE"  /* set across hal_reboot's re-exec */
 #define PEER_TIMEOUT_NS 10000000000ll  /* forget a client silent for 10 s of wall time */
 
 typedef struct {
@@ -291,10 +292,18 @@ void hal_reboot(void)
     sim_board_service_link();  /* let the COMMAND_ACK out first */
     close(board.sock);
     if (board.argv != NULL) {
+        setenv(RESET_CAUSE_ENV, "software", 1);
         execv("/proc/self/exe", board.argv);
         perror("tdcr-sim: reboot (execv)");
     }
     exit(3);
+}
+
+hal_reset_cause_t hal_reset_cause(void)
+{
+    const char *cause = getenv(RESET_CAUSE_ENV);
+    return (cause != NULL && strcmp(cause, "software") == 0) ? HAL_RESET_SOFTWARE
+                                                              : HAL_RESET_POWER_ON;
 }
 
 void hal_unique_id(uint8_t out[HAL_UNIQUE_ID_BYTES])

@@ -101,8 +101,14 @@ int main(int argc, char **argv)
     signal(SIGTERM, on_signal);
     signal(SIGINT, on_signal);
 
-    app_init();
-    app_set_factory_actuator_count((uint8_t)actuators);
+    /* The board's wiring, as the command line says: which controller it is and how many
+     * actuators it drives. Identity assigned by the host (segment index) stays in flash. */
+    const app_param_override_t overrides[] = {
+        {"CTRL_INDEX", (float)index},
+        {"ACT_COUNT", (float)actuators},
+    };
+    const app_options_t app_options = {overrides, sizeof overrides / sizeof overrides[0]};
+    app_init(&app_options);
     while (!stop_requested) {
         sim_board_service_link();
         app_poll();

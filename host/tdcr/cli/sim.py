@@ -1,0 +1,61 @@
+"""`tdcr sim start|stop|status`: run the firmware in SITL, one process per controller."""
+
+from __future__ import annotations
+
+import argparse
+
+from tdcr import robot as robot_description
+from tdcr import sim
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("sim", help="run simulated segment controllers (SITL)")
+    sub = parser.add_subparsers(dest="sim_command", metavar="ACTION", required=True)
+
+    start = sub.add_parser("start", help="start one sim controller per controller of the robot")
+    start.add_argument("--robot", help="robot description TOML (default: the seed prototype)")
+    start.add_argument("--time-scale", type=float, default=1.0,
+                       help="simulated seconds per wall second (default 1 = real time)")
+    start.add_argument("--seed", type=int, default=1, help="seed of the plant's noise")
+    start.add_argument("--fresh", action="store_true",
+                       help="erase the controllers' flash first (factory-fresh boards)")
+    start.add_argument("--port", type=int, default=sim.FIRST_PORT,
+                       help=f"first UDP port (default {sim.FIRST_PORT})")
+    start.add_argument("--noise", type=float, default=0.0, help="encoder count jitter, counts p-p")
+    start.add_argument("--backlash", type=float, default=0.0, help="actuator backlash, mm")
+    start.set_defaults(func=run_start)
+
+    stop = sub.add_parser("stop", help="stop every sim controller this checkout started")
+    stop.set_defaults(func=run_stop)
+
+    status = sub.add_parser("status", help="list the sim controllers and whether they run")
+    status.set_defaults(func=run_status)
+
+
+def run_start(args: argparse.Namespace) -> int:
+    robot = robot_description.load_robot(args.robot)
+    extra = ("--noise", repr(args.noise), "--backlash", repr(args.backlash))
+    state = sim.start(robot, args.robot or robot.name, time_scale=args.time_scale,
+                      seed=args.seed, fresh=args.fresh, first_port=args.port, extra_args=extra)
+    print(f"sim running for robot {state.robot} at time scale {state.time_scale:g}:")
+    for c in state.controllers:
+        segs = ",".join(str(s) for s in c.segments)
+        print(f"  controller {c.index}: {c.actuators} actuators, segments {segs}: {c.connection}")
+    return 0
+
+
+def run_stop(args: argparse.Namespace) -> int:
+    stopped = sim.stop()
+    print(f"stopped {len(stopped)} sim controller(s)" if stopped else "no sim was running")
+    return 0
+
+
+def run_status(args: argparse.Namespace) -> int:
+    entries = sim.status()
+    if not entries:
+        print("no sim is running (start one with `tdcr sim start`)")
+        return 1
+    for c, alive in entries:
+        print(f"controller {c.index}: {'running' if alive else 'STOPPED'} pid {c.pid} "
+              f"{c.connection} (log {c.log})")
+    return 0 if all(alive for _, alive in entries) else 1

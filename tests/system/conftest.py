@@ -1,0 +1,45 @@
+"""Fixtures of the SITL system tests: real sim firmware processes, each test with its own state dir."""
+
+from __future__ import annotations
+
+import pathlib
+import shutil
+import subprocess
+
+import pytest
+
+from tdcr import robot as robot_description
+from tdcr import sim
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+
+# Fast enough to keep the suite short, slow enough that a loaded 2-core CI machine keeps up
+# with the 1 kHz control loop (each sim process then needs about TIME_SCALE x real-time CPU).
+TIME_SCALE = 4.0
+
+
+@pytest.fixture(scope="session")
+def sim_binary() -> pathlib.Path:
+    """The sim firmware, built once per session through the project's PlatformIO setup."""
+    return sim.build_sim_binary()
+
+
+@pytest.fixture
+def sim_dir(tmp_path, monkeypatch) -> pathlib.Path:
+    folder = tmp_path / "sim"
+    monkeypatch.setenv("TDCR_SIM_DIR", str(folder))
+    return folder
+
+
+@pytest.fixture
+def start_sim(sim_binary, sim_dir):
+    """start_sim(robot_name_or_path, time_scale=TIME_SCALE, **kw) -> SimState; stopped afterwards."""
+    started = []
+
+    def start(robot: str = "prototype", time_scale: float = TIME_SCALE, **kwargs) -> sim.SimState:
+        state = sim.start(robot_description.load_robot(robot), robot, time_scale=time_scale, **kwargs)
+        started.append(state)
+        return state
+
+    yield start
+    sim.stop()
