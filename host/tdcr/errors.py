@@ -54,3 +54,9 @@ class MotionError(TdcrError):
     """A motion cannot be planned or was stopped (unreachable, too fast, not armed, fault)."""
 
     exit_code = 4
+
+
+class MotionInterrupted(MotionError):
+    """The user stopped a motion (Ctrl-C); the controllers were disarmed."""
+
+    exit_code = 130

@@ -53,7 +53,7 @@ class FakeController:
     def __init__(self, index: int = 0, segments: tuple[int, ...] = (0,), system_id: int = 1,
                  time_scale: float = 1.0, clock_offset: float = 123.0, speed_max: float = 0.0057,
                  stroke: float = 0.150, home_position: float = 0.075, heartbeat_hz: float = 10.0,
-                 telemetry_hz: float = 50.0, watchdog: float = 0.3, home_time: float = 0.05,
+                 telemetry_hz: float = 50.0, watchdog: float = 0.7, home_time: float = 0.05,
                  homed: bool = False, board: str = "fake", nominals: tuple[float, ...] | None = None):
         self.component = USER1 + index
         self.system_id = system_id
@@ -64,7 +64,9 @@ class FakeController:
         self.home_position = home_position
         self.heartbeat_period = 1.0 / heartbeat_hz
         self.telemetry_period = 1.0 / telemetry_hz
-        self.watchdog = watchdog  # s of controller time without a setpoint while armed
+        # Controller s armed without a setpoint before it disarms (the firmware's WDG_TIMEOUT_MS +
+        # WDG_HOLD_MS, counted from arming or the last setpoint).
+        self.watchdog = watchdog
         self.home_time = home_time
         self.board = board
         nominals = nominals or tuple(0.22 * (i + 1) for i in segments)
@@ -120,6 +122,13 @@ class FakeController:
 
     def __exit__(self, *exc):
         self.stop()
+
+    def inject_fault(self, flags: int) -> None:
+        """A latched fault as the firmware would raise it: outputs off, state FAULT, a STATUSTEXT."""
+        with self._lock:
+            self.faults |= flags
+            self.state = FAULT
+            self._send(self._mav.statustext_encode(3, f"fault 0x{flags:x} on actuator 1".encode()))
 
     def now(self) -> float:
         """Controller clock, s."""
@@ -327,7 +336,7 @@ class FakeController:
             return
         if now - self._last_setpoint > self.watchdog:
             self.faults |= FAULT_WATCHDOG
-            self.state = FAULT
+            self.state = DISARMED
             return
         step = self.speed_max * dt
         for seg in self.segments.values():

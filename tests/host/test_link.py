@@ -136,9 +136,9 @@ def test_params_list_get_set_save(fakes, link_to):
         params.set("WDG_TIMEOUT_MS", 2.5)
     with pytest.raises(ParamError, match="keeps 100"):
         params.set("PID_KP", 500.0)  # the controller clamps it
+    params.timeout = 0.05
     fake.drop_param_sets = 1
     assert params.set("PID_KP", 4.0).value == pytest.approx(4.0)  # retried
-    params.timeout = 0.05
     with pytest.raises(ParamError, match="no parameter 'NOPE'"):
         params.get("NOPE")
     params.save()
@@ -173,7 +173,7 @@ def test_gcs_heartbeat_reaches_controllers_every_second(fakes, link_to):
     original = fake._handle
     fake._handle = lambda msg: (seen.append(time.monotonic()) if msg.get_type() == "HEARTBEAT" else None,
                                 original(msg))
-    time.sleep(1.2)
+    time.sleep(1.05)
     assert len(seen) >= 1
     link.close()
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -16,7 +17,7 @@ from tdcr.link.identity import (MAV_CMD_REQUEST_MESSAGE, SegmentInfo, check_dial
                                 discover, read_segment_infos)
 from tdcr.link.params import ParamClient
 from tdcr.link.telemetry import Telemetry
-from tdcr.link.timesync import ClockSync
+from tdcr.link.timesync import ClockRefresher, ClockSync
 
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
@@ -87,6 +88,7 @@ class RobotLink:
                 self.segments[info.segment] = info
         for channel in channels:
             channel.add_listener(self._note_alive)
+        self._clock_refresher = ClockRefresher([c.clock for c in controllers])
 
     # -- building ------------------------------------------------------------------------------
     @classmethod
@@ -108,16 +110,10 @@ class RobotLink:
                 telemetry.attach(channel)
             for channel in channels:
                 _announce(channel)  # all at once: every controller starts answering in parallel
-            controllers = []
-            for channel in channels:
-                found = discover(channel, timeout=timeout, send_heartbeat=lambda c=channel: _announce(c),
-                                 settle=0.15)
-                if not found:
-                    raise LinkError(f"no controller heartbeat on {channel.connection} within {timeout:g} s: "
-                                    f"check the connection string, cable and power (or `tdcr sim status`)")
-                for system_id, component_id in found:
-                    infos = read_segment_infos(channel, system_id, component_id)
-                    controllers.append(Controller(channel, system_id, component_id, infos))
+            # Each channel in its own thread: connecting to 8 controllers takes as long as to one.
+            with ThreadPoolExecutor(max_workers=len(channels)) as pool:
+                found = list(pool.map(lambda c: _controllers_on(c, timeout), channels))
+            controllers = [controller for group in found for controller in group]
             _check_unique(controllers)
             if check_dialects:
                 for controller in controllers:
@@ -130,6 +126,7 @@ class RobotLink:
                 controller.last_message = controller.last_heartbeat = now
             if sync_clocks:
                 link.sync_clocks()
+                link._clock_refresher.start()
             return link
         except BaseException:
             heartbeats.stop()
@@ -138,6 +135,7 @@ class RobotLink:
             raise
 
     def close(self) -> None:
+        self._clock_refresher.stop()
         self._heartbeats.stop()
         for controller in self.controllers:
             controller.clock.close()
@@ -246,11 +244,12 @@ class RobotLink:
     def set_message_interval(self, message_id: int, rate_hz: float) -> None:
         self.command_all(MAV_CMD_SET_MESSAGE_INTERVAL, [message_id, 1e6 / rate_hz])
 
-    def stop_all(self, estop: bool) -> list[str]:
+    def stop_all(self, estop: bool, lost: Sequence[int] = ()) -> list[str]:
         """Stop every controller as fast as possible: first one unacknowledged command to all (so they
         stop within one packet time of each other), then confirm each with retries. ESTOP when
-        estop, else disarm (escalated to ESTOP if the disarm is not confirmed). Returns problems, never
-        raises: it runs while something already went wrong."""
+        estop, else disarm (escalated to ESTOP if the disarm is not confirmed). Controllers whose
+        component id is in `lost` get the command but no wait for a confirmation that cannot come.
+        Returns problems, never raises: it runs while something already went wrong."""
         command, params = ((protocol.MAV_CMD_TDCR_ESTOP, []) if estop
                            else (MAV_CMD_COMPONENT_ARM_DISARM, [0]))
         for controller in self.controllers:
@@ -260,6 +259,10 @@ class RobotLink:
                 pass  # the confirmation below reports it
         problems = []
         for controller in self.controllers:
+            if controller.component_id in lost:
+                problems.append(f"{controller.name} is lost and could not be stopped by the host "
+                                f"(its own watchdog disarms it)")
+                continue
             try:
                 controller.commands.send(command, params, timeout=0.3, retries=2)
                 continue
@@ -290,6 +293,16 @@ class RobotLink:
                                 [float(x) for x in lengths], [float(v) for v in velocities],
                                 controller.system_id, controller.component_id, segment, flags)
         return seq
+
+
+def _controllers_on(channel: Channel, timeout: float) -> list[Controller]:
+    """Every controller answering on one channel, identified."""
+    found = discover(channel, timeout=timeout, send_heartbeat=lambda: _announce(channel), settle=0.15)
+    if not found:
+        raise LinkError(f"no controller heartbeat on {channel.connection} within {timeout:g} s: "
+                        f"check the connection string, cable and power (or `tdcr sim status`)")
+    return [Controller(channel, system_id, component_id, read_segment_infos(channel, system_id, component_id))
+            for system_id, component_id in found]
 
 
 def _announce(channel: Channel) -> None:

@@ -112,7 +112,7 @@ class ClockSync:
             self._pending[ts1] = now
         self.channel.send("timesync", 0, ts1)
 
-    def sync(self, rounds: int = 6, interval: float = 0.01, timeout: float = 0.25) -> ClockMap:
+    def sync(self, rounds: int = 8, interval: float = 0.015, timeout: float = 0.25) -> ClockMap:
         """Several round trips spread over time, enough to fit offset and rate; raises LinkError when
         the controller never answers."""
         answered = 0
@@ -134,3 +134,31 @@ class ClockSync:
             raise LinkError(f"{self.who}: no answer to TIMESYNC on {self.channel.connection}; "
                             f"the host cannot time setpoints on this controller's clock")
         return self.map
+
+
+class ClockRefresher:
+    """A daemon thread sending one TIMESYNC request per controller every `interval` s, so the fits
+    keep improving (a longer time span pins the rate down) and follow drift."""
+
+    def __init__(self, clocks: list[ClockSync], interval: float = 0.25):
+        self.clocks = clocks
+        self.interval = interval
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="timesync", daemon=True)
+
+    def start(self) -> "ClockRefresher":
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            for clock in self.clocks:
+                try:
+                    clock.request()
+                except LinkError:
+                    pass  # a dead link is reported by the heartbeat and liveness checks
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)

@@ -1,0 +1,221 @@
+"""Streams a trajectory to every controller as timed setpoints on its own clock; stops safely on trouble.
+
+Rate and lead time are on the robot's clock (the controllers' clocks): setpoints 1/rate apart,
+each due `lead` after it is sent. With scale = the controllers' clock rate (1 for hardware, N
+for a sim N times faster than real time), setpoint k is due at host time h_k = h_0 + k / (rate
+* scale), carries the trajectory at robot time k / rate, is stamped with h_k mapped to each
+controller's clock, and is sent lead / scale host seconds early. So every controller reaches
+point k at the same instant, and host jitter below the lead never reaches the actuators
+(design.md section 3, like Klipper). The spacing on the robot's clock stays the same at any
+time scale, so the controllers' setpoint watchdog (200 ms by default) never sees a gap.
+
+On Ctrl-C the controllers are disarmed (the lead screws hold the pose); on a fault or a lost
+controller every other controller is e-stopped. Nothing ever keeps moving without the host.
+"""
+
+from __future__ import annotations
+
+import statistics
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from tdcr import protocol
+from tdcr.errors import LinkError, LinkLostError, MotionError, MotionInterrupted
+from tdcr.link import RobotLink, state_name
+from tdcr.motion.trajectory import Trajectory
+
+ARMED = 3
+FAULT_NOT_HOMED = 256  # a condition, not a fault that stops motion
+# Host-side bounds for fast sims: Python cannot keep a steadier beat than about this.
+MAX_HOST_RATE_HZ = 500.0
+MIN_HOST_LEAD_S = 0.01
+SLEW = 0.04  # largest change of setpoint spacing per tick from clock refits (plans keep 5 % margin)
+
+
+@dataclass
+class Progress:
+    fraction: float  # 0..1 of the trajectory's duration
+    robot_time: float  # s into the trajectory on the robot's clock
+    target: np.ndarray  # commanded cable lengths
+    measured: np.ndarray | None  # newest measured cable lengths (None before telemetry)
+    tip_target: np.ndarray | None
+
+
+@dataclass
+class StreamResult:
+    setpoints: int  # ticks sent (one setpoint per segment each)
+    host_seconds: float
+    robot_seconds: float
+    measured: np.ndarray | None  # cable lengths measured at the end
+    settled: bool  # measured within tolerance of the final target
+    late_ticks: int  # ticks the host sent later than their lead allowed
+
+
+class Streamer:
+    """Sends trajectories over a RobotLink to the segments given by `slices` (robot segment -> actuators)."""
+
+    def __init__(self, link: RobotLink, slices: list[slice], rate_hz: float = 50.0, lead_time: float = 0.1,
+                 liveness_timeout: float = 0.5, clock_refresh_hz: float = 10.0):
+        """rate_hz and lead_time are on the robot's clock; liveness_timeout and clock_refresh_hz on
+        the host's (they are about the link, not the robot)."""
+        if not rate_hz > 0 or not lead_time > 0:
+            raise MotionError("streaming rate and lead time must be positive")
+        self.link = link
+        self.slices = slices
+        self.rate_hz = rate_hz
+        self.lead_time = lead_time
+        self.liveness_timeout = liveness_timeout
+        self.clock_refresh_hz = clock_refresh_hz
+        self.stop_event = threading.Event()  # set from another thread to stop (like Ctrl-C)
+        self._stamps: dict[int, int] = {}  # component -> controller time of its last setpoint, us
+        self.controllers = []
+        for segment in range(len(slices)):
+            controller = link.controller_of(segment)
+            if controller not in self.controllers:
+                self.controllers.append(controller)
+
+    def time_scale(self) -> float:
+        """Robot seconds per host second: the controllers' median clock rate."""
+        return statistics.median(c.clock.map.rate for c in self.controllers)
+
+    def measured(self) -> np.ndarray | None:
+        states = self.link.telemetry.newest_cable_states()
+        if not all(seg in states for seg in range(len(self.slices))):
+            return None
+        parts = [np.asarray(states[seg].length[:sl.stop - sl.start]) for seg, sl in enumerate(self.slices)]
+        return np.concatenate(parts)
+
+    def _fault(self) -> str:
+        """'' when every controller is ARMED without latched faults, else what is wrong."""
+        problems = []
+        for controller in self.controllers:
+            state = self.link.state(controller)
+            flags = self.link.fault_flags(controller) & ~FAULT_NOT_HOMED
+            if state != ARMED or flags:
+                faults = ", ".join(protocol.fault_names(flags)) or "no fault flag"
+                problems.append(f"{controller.name} is {state_name(state)} ({faults})")
+        return "; ".join(problems)
+
+    def check_ready(self, wait: float = 0.5) -> None:
+        """Raise MotionError unless every controller is ARMED without faults (waiting up to `wait` s
+        for telemetry to show a state just commanded)."""
+        if self.link.telemetry.wait(lambda _: not self._fault(), wait):
+            return
+        raise MotionError(f"cannot stream: {self._fault()}")
+
+    def run(self, trajectory: Trajectory, on_progress: Callable[[Progress], None] | None = None,
+            settle_tolerance: float = 0.0005, settle_timeout: float = 3.0) -> StreamResult:
+        """Stream the trajectory, then hold its end until the cables are within settle_tolerance (m)
+        or settle_timeout robot seconds pass. Raises MotionError / LinkLostError after stopping the
+        robot; raises MotionInterrupted after disarming on Ctrl-C or stop_event."""
+        self.check_ready()
+        started = time.monotonic()
+        try:
+            return self._stream(trajectory, on_progress, settle_tolerance, settle_timeout, started)
+        except KeyboardInterrupt:
+            problems = self.link.stop_all(estop=False)
+            message = "interrupted: every controller was disarmed (the lead screws hold the pose)"
+            if problems:
+                message += "; stopping also failed: " + "; ".join(problems)
+            raise MotionInterrupted(message) from None
+        except LinkLostError as exc:
+            problems = self.link.stop_all(estop=True, lost=exc.lost)
+            raise LinkLostError(self._stop_message(str(exc), problems, started), lost=exc.lost) from None
+        except (MotionError, LinkError) as exc:
+            problems = self.link.stop_all(estop=True)
+            raise type(exc)(self._stop_message(str(exc), problems, started)) from None
+
+    def _stop_message(self, message: str, problems: list[str], since: float) -> str:
+        text = f"{message}; the controllers were e-stopped (clear with `tdcr clear`)"
+        log = self.link.telemetry.messages_since(since)
+        if log:
+            text += "; controllers said: " + " | ".join(f"[{e.component_id}] {e.text}" for e in log[-5:])
+        if problems:
+            text += "; stopping also failed: " + "; ".join(problems)
+        return text
+
+    def _stamp(self, controller, host_due: float, host_period: float, first: bool) -> int:
+        """The controller time of a tick: the clock map's, but slewed by at most SLEW of a period per
+        tick, so a refit of the map (new TIMESYNC samples) bends the spacing of the setpoints by a
+        few percent instead of making one step faster than planned."""
+        ideal = controller.clock.map.to_controller_us(host_due)
+        previous = self._stamps.get(controller.component_id)
+        if first or previous is None:
+            stamp = ideal
+        else:
+            step = controller.clock.map.rate * host_period * 1e6
+            stamp = previous + int(round(min(max(ideal - previous, step * (1 - SLEW)), step * (1 + SLEW))))
+        self._stamps[controller.component_id] = stamp
+        return stamp
+
+    def _send_tick(self, lengths: np.ndarray, velocity: np.ndarray, host_due: float, host_period: float,
+                   first: bool) -> None:
+        stamps = {c.component_id: self._stamp(c, host_due, host_period, first) for c in self.controllers}
+        for segment, part in enumerate(self.slices):
+            controller = self.link.controller_of(segment)
+            self.link.send_setpoint(segment, stamps[controller.component_id], lengths[part], velocity[part],
+                                    clear_queue=first)
+
+    def _check(self) -> None:
+        if self.stop_event.is_set():
+            raise KeyboardInterrupt
+        lost = self.link.lost(self.liveness_timeout, heartbeat_only=False)
+        if lost:
+            names = ", ".join(f"{c.name} on {c.channel.connection}" for c in lost)
+            raise LinkLostError(f"lost {names}: nothing received for {self.liveness_timeout:g} s",
+                                lost=tuple(c.component_id for c in lost))
+        problem = self._fault()
+        if problem:
+            raise MotionError(f"motion stopped: {problem}")
+
+    def _stream(self, trajectory: Trajectory, on_progress, settle_tolerance: float,
+                settle_timeout: float, started: float) -> StreamResult:
+        scale = self.time_scale()
+        period = max(1.0 / (self.rate_hz * scale), 1.0 / MAX_HOST_RATE_HZ)  # host s between ticks
+        lead = max(self.lead_time / scale, MIN_HOST_LEAD_S)  # host s
+        self.host_period, self.host_lead = period, lead
+        host_start = time.monotonic() + lead
+        host_duration = trajectory.duration / scale
+        hold_host = settle_timeout / scale
+        next_refresh = time.monotonic()
+        late = 0
+        k = 0
+        settled = False
+        end = trajectory.end
+        while True:
+            host_due = host_start + k * period
+            send_at = host_due - lead
+            now = time.monotonic()
+            if send_at > now:
+                time.sleep(send_at - now)
+            elif now - send_at > lead / 2:
+                late += 1  # half the margin gone: the controller may have interpolated past it
+            self._check()
+            robot_time = min(k * period * scale, trajectory.duration)
+            lengths, velocity = trajectory.sample(robot_time)
+            self._send_tick(lengths, velocity, host_due, period, first=(k == 0))
+            if time.monotonic() >= next_refresh:
+                # Keep the clock fits fresh while streaming: crystals drift, fits get better.
+                for controller in self.controllers:
+                    controller.clock.request()
+                next_refresh = time.monotonic() + 1.0 / self.clock_refresh_hz
+            measured = self.measured()
+            if on_progress is not None:
+                on_progress(Progress(min(robot_time / trajectory.duration, 1.0) if trajectory.duration else 1.0,
+                                     robot_time, lengths, measured, trajectory.tip_at(robot_time)))
+            k += 1
+            past_end = k * period - host_duration  # host seconds since the last trajectory point
+            if past_end >= lead:
+                # The end point is due at the controllers by now; hold it until the cables get there.
+                if measured is not None and np.max(np.abs(measured - end)) <= settle_tolerance:
+                    settled = True
+                    break
+                if past_end >= lead + hold_host:
+                    break
+        return StreamResult(setpoints=k, host_seconds=time.monotonic() - started,
+                            robot_seconds=trajectory.duration, measured=self.measured(),
+                            settled=settled, late_ticks=late)

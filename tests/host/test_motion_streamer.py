@@ -1,0 +1,110 @@
+"""Streamer against fake controllers: timed, synchronous setpoints; safe stops on loss, fault and Ctrl-C."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from fake_controller import ARMED, DISARMED, ESTOP, FakeController
+from tdcr.errors import LinkLostError, MotionError, MotionInterrupted
+from tdcr.kinematics import Arc
+from tdcr.link import RobotLink
+from tdcr.motion import KinematicModel, Streamer, joint_move
+from tdcr.robot import load_robot
+
+SCALE = 5.0  # the fakes' clocks run 5x faster: a 4 s move takes 0.8 s
+
+
+@pytest.fixture
+def robot2():
+    """The extended robot on two fake controllers with different clock offsets, homed and armed."""
+    fakes = [FakeController(index=0, segments=(0,), time_scale=SCALE, clock_offset=50.0, homed=True).start(),
+             FakeController(index=1, segments=(1,), time_scale=SCALE, clock_offset=9000.0, homed=True).start()]
+    link = RobotLink.connect([f.connection for f in fakes], timeout=2.0)
+    model = KinematicModel(load_robot("extended"), link.segments)
+    assert link.telemetry.wait(lambda t: len(t.cable_states) == 2, 1.0)
+    link.arm()  # last: armed controllers disarm after 0.7 s (robot clock) without setpoints
+    yield fakes, link, model
+    link.close()
+    for fake in fakes:
+        fake.stop()
+
+
+def _move(model, link):
+    streamer = Streamer(link, model.slices)
+    start = streamer.measured()
+    goal = model.cables_from_arcs([Arc(0.22, 1.0, 0.3), Arc(0.22, 1.5, 1.8)])
+    return streamer, joint_move(model, start, goal), goal
+
+
+def test_move_reaches_the_goal_with_synchronous_timed_setpoints(robot2):
+    fakes, link, model = robot2
+    streamer, traj, goal = _move(model, link)
+    progress = []
+    result = streamer.run(traj, on_progress=progress.append)
+    # The fakes share this process (and its GIL) with the streamer: allow a rare late tick.
+    assert result.settled and result.late_ticks <= 5
+    assert np.allclose(result.measured, goal, atol=5e-4)
+    assert progress[-1].fraction == 1.0 and progress[0].fraction == 0.0
+    time.sleep(0.05)  # the last datagrams may still be on their way
+    a, b = ([sp for sp in fake.setpoints] for fake in fakes)
+    assert len(a) == len(b) == result.setpoints
+    assert a[0][3] & 2 and not a[1][3] & 2  # CLEAR_QUEUE on the first setpoint only
+    # Stamps 1/50 s apart on the controller clocks, whatever their rate.
+    stamps_a = np.array([sp[1] for sp in a])
+    assert np.allclose(np.diff(stamps_a), 0.02, rtol=0.05)
+    # Synchronous: setpoint k is due at the same host instant on both controllers.
+    host_a, host_b = (fake._start + (np.array([sp[1] for sp in sps]) - fake.clock_offset) / SCALE
+                      for fake, sps in zip(fakes, (a, b)))
+    assert np.max(np.abs(host_a - host_b)) < 0.002
+    # Lead: each arrived about 100 ms (controller clock) before it was due.
+    lead = np.array([sp[1] - sp[5] for sp in a])
+    assert 0.08 < np.median(lead) < 0.12
+    # Every step within the speed limit on the controller clock.
+    lengths = np.array([sp[2] for sp in a])
+    speed = np.abs(np.diff(lengths, axis=0)) / np.diff(stamps_a)[:, None]
+    assert speed.max() <= 0.0057
+
+
+def test_lost_controller_stops_the_others_and_is_named(robot2):
+    fakes, link, model = robot2
+    streamer, traj, _ = _move(model, link)
+    threading.Timer(0.2, lambda: setattr(fakes[1], "silent", True)).start()
+    with pytest.raises(LinkLostError, match="controller 1 \\(segment 1\\)") as err:
+        streamer.run(traj)
+    assert err.value.lost == (26,)
+    assert fakes[0].state == ESTOP
+    assert "e-stopped" in str(err.value)
+
+
+def test_fault_mid_motion_estops_everyone_and_quotes_the_controller(robot2):
+    fakes, link, model = robot2
+    streamer, traj, _ = _move(model, link)
+    threading.Timer(0.2, lambda: fakes[0].inject_fault(2)).start()
+    with pytest.raises(MotionError, match="controller 0 \\(segment 0\\) is FAULT \\(ENCODER_STALL\\)") as err:
+        streamer.run(traj)
+    assert "fault 0x2 on actuator 1" in str(err.value)
+    assert fakes[1].state == ESTOP and fakes[0].state == ESTOP
+
+
+def test_stop_request_disarms(robot2):
+    fakes, link, model = robot2
+    streamer, traj, _ = _move(model, link)
+    threading.Timer(0.2, streamer.stop_event.set).start()
+    before = time.monotonic()
+    with pytest.raises(MotionInterrupted, match="disarmed"):
+        streamer.run(traj)
+    assert time.monotonic() - before < traj.duration / SCALE
+    assert [f.state for f in fakes] == [DISARMED, DISARMED]
+
+
+def test_refuses_to_stream_unless_armed(robot2):
+    fakes, link, model = robot2
+    link.disarm()
+    assert link.telemetry.wait(lambda t: all(link.state(c) == DISARMED for c in link.controllers), 1.0)
+    streamer, traj, _ = _move(model, link)
+    with pytest.raises(MotionError, match="controller 0 \\(segment 0\\) is DISARMED"):
+        streamer.run(traj)
+    assert not fakes[0].setpoints
+    assert fakes[0].state != ARMED
