@@ -48,7 +48,7 @@ docs: $(STAMP)
 demo: $(STAMP) protocol
 	$(VENV)/bin/tdcr kin demo
 
-test: test-host test-firmware
+test: test-host test-firmware test-system
 
 test-host: $(STAMP) protocol
 	$(VPY) -m pytest -q tests/host
