@@ -453,12 +453,15 @@ static uint8_t run_command(app_t *app, uint16_t command, const float p[7])
         }
         return MAV_RESULT_DENIED;
     case MAV_CMD_TDCR_HOME: {
-        if (!isfinite(p[0]) || !isfinite(p[1])) {
-            return MAV_RESULT_DENIED;
+        /* Floats from the wire: range-check before any conversion to int. */
+        bool all = p[0] == -1.0f;
+        if (!(all || (p[0] >= 0.0f && p[0] <= 255.0f && p[0] == floorf(p[0]))) ||
+            !(p[1] == (float)HOME_END_STOP || p[1] == (float)HOME_CURRENT)) {
+            return result_of(CTRL_INVALID_ARGUMENT, "home");
         }
-        int segment = p[0] < 0.0f ? -1 : (int)p[0] - (int)c->settings.segment_base;
-        if (p[0] >= 0.0f && segment < 0) {
-            segment = MAX_SEGMENTS;   /* not ours: invalid argument below */
+        int segment = all ? -1 : (int)p[0] - (int)c->settings.segment_base;
+        if (!all && segment < 0) {
+            segment = MAX_SEGMENTS;   /* not one of ours: refused as an invalid argument */
         }
         return result_of(controller_home(c, segment, (home_method_t)(int)p[1], now), "home");
     }
