@@ -44,6 +44,33 @@ class Segment:
         return len(self.tendon_angles)
 
 
+# The firmware drives whole segments of 3 tendons: 3 actuator channels per segment, one or two
+# segments per board (ACT_COUNT 3 or 6); CTRL_INDEX (component id 25 + index) stays <= 73.
+TENDONS_PER_CONTROLLER_SEGMENT = 3
+MAX_SEGMENTS_PER_CONTROLLER = 2
+MAX_CONTROLLERS = 74
+CABLE_PULLS = ("retract", "extend")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """One segment controller board: which segments it drives and how its actuators are mounted.
+
+    Channel 3 j + k (0-based; parameter ACT<3j+k+1>_*) pulls tendon k of the controller's j-th
+    segment, tendons in the order of that segment's tendon_angles_deg.
+    """
+
+    index: int  # CTRL_INDEX: its position among the controllers; component id = 25 + index
+    segments: tuple[int, ...]  # robot segment numbers, 0 = base, consecutive
+    connection: str | None = None  # pymavlink connection string; None = the running sim
+    cable_pull: str = "retract"  # which stroke direction shortens the cable
+    encoder_reversed: tuple[bool, ...] | None = None  # per channel; None = leave the board's setting
+
+    @property
+    def actuators(self) -> int:
+        return TENDONS_PER_CONTROLLER_SEGMENT * len(self.segments)
+
+
 @dataclass(frozen=True)
 class Robot:
     """A serial chain of segments, base to tip, and the actuator model pulling their cables."""
@@ -52,16 +79,29 @@ class Robot:
     segments: tuple[Segment, ...]
     actuator: Actuator
     source: str = "<memory>"  # where it was loaded from, for messages
+    controllers: tuple[ControllerConfig, ...] = ()  # as written in the file; () = none given
 
     @property
     def actuator_count(self) -> int:
         return sum(seg.tendon_count for seg in self.segments)
 
+    def controller_configs(self) -> tuple[ControllerConfig, ...]:
+        """The controllers of the file, or by default one 3-actuator controller per segment."""
+        if self.controllers:
+            return self.controllers
+        return tuple(ControllerConfig(index=k, segments=(k,)) for k in range(len(self.segments)))
+
+    def controller_of(self, segment: int) -> ControllerConfig:
+        for config in self.controller_configs():
+            if segment in config.segments:
+                return config
+        raise RobotFileError(f"{self.source}: the robot has no segment {segment} "
+                             f"(segments 0..{len(self.segments) - 1}, 0 = base)")
+
 
 # ---------------------------------------------------------------------------------------------
 # Schema. Each key: (required, parse function, what is expected). A parse function returns the
-# value or raises _Bad(expected). Adding a key (e.g. a segment's `controller` or `channels`, or
-# a top-level [[controllers]] table) is one line here plus its check.
+# value or raises _Bad(expected). Adding a key is one line here plus its check.
 
 
 class _Bad(Exception):
@@ -117,11 +157,48 @@ def _tendon_angles(value: Any) -> tuple[float, ...]:
     return tuple(math.radians(a) for a in angles)
 
 
+def _segment_numbers(value: Any) -> tuple[int, ...]:
+    what = (f"a list of 1 to {MAX_SEGMENTS_PER_CONTROLLER} consecutive segment numbers "
+            f"(0 = base), e.g. [0] or [0, 1]")
+    if not isinstance(value, list) or not 1 <= len(value) <= MAX_SEGMENTS_PER_CONTROLLER:
+        raise _Bad(what)
+    if any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in value):
+        raise _Bad(what)
+    if any(b != a + 1 for a, b in zip(value, value[1:])):
+        raise _Bad(what)  # the firmware drives segments SEG_INDEX and SEG_INDEX + 1
+    return tuple(value)
+
+
+def _actuator_count(value: Any) -> int:
+    if isinstance(value, bool) or value not in (3, 6):
+        raise _Bad("3 (one segment) or 6 (two segments)")
+    return value
+
+
+def _connection(value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise _Bad("a pymavlink connection string, e.g. \"/dev/ttyACM0,115200\" or \"udpout:127.0.0.1:14561\"")
+    return value.strip()
+
+
+def _cable_pull(value: Any) -> str:
+    if value not in CABLE_PULLS:
+        raise _Bad("\"retract\" (retracting the actuator shortens the cable) or \"extend\"")
+    return value
+
+
+def _booleans(value: Any) -> tuple[bool, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, bool) for v in value):
+        raise _Bad("a list of true/false, one per actuator channel")
+    return tuple(value)
+
+
 _TOP_KEYS: dict[str, tuple[bool, str]] = {
     "name": (False, "a string"),
     "description": (False, "a string"),
     "actuator": (True, "a table [actuator]"),
     "segments": (True, "one or more [[segments]] tables"),
+    "controllers": (False, "[[controllers]] tables, one per segment controller board"),
 }
 
 _ACTUATOR_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
@@ -141,6 +218,14 @@ _SEGMENT_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
     "max_curvature": (True, _positive("a curvature > 0 in 1/m")),
     "length_min": (False, _positive("a length > 0 in m, at most length")),
     "length_max": (False, _positive("a length in m, at least length")),
+}
+
+_CONTROLLER_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
+    "segments": (True, _segment_numbers),
+    "actuators": (False, _actuator_count),
+    "connection": (False, _connection),
+    "cable_pull": (False, _cable_pull),
+    "encoder_reversed": (False, _booleans),
 }
 
 DEFAULT_TENDON_ANGLES_DEG = (90.0, 210.0, 330.0)  # design.md section 2, the seed's Eq. 7
@@ -231,6 +316,54 @@ class _Reader:
             length_max=length_max,
         )
 
+    def controller(self, data: Any, number: int, segments: tuple[Segment, ...]) -> ControllerConfig:
+        where = f"[[controllers]] {number + 1}, "
+        if not isinstance(data, dict):
+            raise self.fail("", "controllers", "an array of tables [[controllers]]", data)
+        values = self.table(data, _CONTROLLER_KEYS, where)
+        served = values["segments"]
+        for k in served:
+            if k >= len(segments):
+                raise self.fail(where, "segments",
+                                f"segment numbers 0..{len(segments) - 1} (the file has "
+                                f"{len(segments)} [[segments]], 0 = base)", list(served))
+            if segments[k].tendon_count != TENDONS_PER_CONTROLLER_SEGMENT:
+                raise self.fail(where, "segments",
+                                f"segments of {TENDONS_PER_CONTROLLER_SEGMENT} tendons (the firmware "
+                                f"drives 3 per segment; segment {k} has {segments[k].tendon_count})",
+                                list(served))
+        actuators = TENDONS_PER_CONTROLLER_SEGMENT * len(served)
+        if values.get("actuators", actuators) != actuators:
+            raise self.fail(where, "actuators",
+                            f"{actuators} for {len(served)} segment(s) (3 per segment)", values["actuators"])
+        reversed_ = values.get("encoder_reversed")
+        if reversed_ is not None and len(reversed_) != actuators:
+            raise self.fail(where, "encoder_reversed", f"{actuators} entries, one per channel",
+                            list(reversed_))
+        return ControllerConfig(index=number, segments=served, connection=values.get("connection"),
+                                cable_pull=values.get("cable_pull", "retract"),
+                                encoder_reversed=reversed_)
+
+    def controllers(self, data: Any, segments: tuple[Segment, ...]) -> tuple[ControllerConfig, ...]:
+        if not isinstance(data, list) or not data:
+            raise self.fail("", "controllers", _TOP_KEYS["controllers"][1], data)
+        if len(data) > MAX_CONTROLLERS:
+            raise self.fail("", "controllers", f"at most {MAX_CONTROLLERS} controllers", len(data))
+        configs = tuple(self.controller(c, i, segments) for i, c in enumerate(data))
+        owner: dict[int, int] = {}
+        for config in configs:
+            for k in config.segments:
+                if k in owner:
+                    raise self.fail(f"[[controllers]] {config.index + 1}, ", "segments",
+                                    f"segments no other controller drives (segment {k} is "
+                                    f"already driven by [[controllers]] {owner[k] + 1})", list(config.segments))
+                owner[k] = config.index
+        missing = [k for k in range(len(segments)) if k not in owner]
+        if missing:
+            raise self.fail("", "controllers", f"a controller for every segment (none drives segment "
+                            f"{', '.join(map(str, missing))})", "incomplete [[controllers]]")
+        return configs
+
     def robot(self, data: dict, default_name: str) -> Robot:
         unknown = sorted(set(data) - set(_TOP_KEYS))
         if unknown:
@@ -244,11 +377,14 @@ class _Reader:
         segments = data["segments"]
         if not isinstance(segments, list) or not segments:
             raise self.fail("", "segments", _TOP_KEYS["segments"][1], segments)
+        parsed = tuple(self.segment(seg, i + 1) for i, seg in enumerate(segments))
+        controllers = self.controllers(data["controllers"], parsed) if "controllers" in data else ()
         return Robot(
             name=data.get("name", default_name),
-            segments=tuple(self.segment(seg, i + 1) for i, seg in enumerate(segments)),
+            segments=parsed,
             actuator=self.actuator(data["actuator"]),
             source=self.source,
+            controllers=controllers,
         )
 
 
@@ -275,6 +411,14 @@ def builtin_robot_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+def builtin_robot_text(name: str) -> str:
+    """The TOML text of a shipped robot, comments included (to start a file of one's own)."""
+    if name not in builtin_robot_names():
+        raise RobotFileError(f"{name}: no such built-in robot (built-in robots: "
+                             f"{', '.join(builtin_robot_names())})")
+    return resources.files("tdcr").joinpath(_BUILTIN_DIR, f"{name}.toml").read_text(encoding="utf-8")
+
+
 def load_robot(path_or_name: str | pathlib.Path | None = None) -> Robot:
     """Load a robot file, or a shipped robot by name ("prototype", "extended"); None = default."""
     if path_or_name is None:
@@ -288,8 +432,7 @@ def load_robot(path_or_name: str | pathlib.Path | None = None) -> Robot:
         return parse_robot(text, str(path))
     name = str(path_or_name)
     if name in builtin_robot_names():
-        resource = resources.files("tdcr").joinpath(_BUILTIN_DIR, f"{name}.toml")
-        return parse_robot(resource.read_text(encoding="utf-8"), f"{name}.toml (built in)")
+        return parse_robot(builtin_robot_text(name), f"{name}.toml (built in)")
     raise RobotFileError(
         f"{name}: no such robot file (built-in robots: {', '.join(builtin_robot_names())})"
     )
