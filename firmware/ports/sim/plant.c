@@ -13,7 +13,7 @@ plant_config_t plant_default_config(void)
         .counts_per_mm = 20.0,
         .backlash_mm = 0.0,
         .noise_counts = 0.0,
-        .start_mm = 0.0,
+        .start_mm = 75.0,  /* mid-stroke: a robot assembled straight, as homing by "current" assumes */
     };
     return c;
 }

@@ -8,6 +8,7 @@ static plant_t plant;
 void setUp(void)
 {
     plant_config_t c = plant_default_config();
+    c.start_mm = 0.0;  /* the cases below count from the retracted end stop */
     plant_init(&plant, &c, 1);
 }
 
@@ -77,6 +78,14 @@ static void test_backlash_delays_the_output_on_reversal(void)
     TEST_ASSERT_FLOAT_WITHIN(1e-6, plant.act[3].motor_mm + 0.25, plant.act[3].output_mm);
 }
 
+static void test_default_start_is_mid_stroke(void)
+{
+    plant_config_t c = plant_default_config();
+    plant_init(&plant, &c, 1);
+    TEST_ASSERT_EQUAL_FLOAT(75.0, plant.act[5].motor_mm);
+    TEST_ASSERT_EQUAL_FLOAT(75.0, plant.act[5].output_mm);
+}
+
 static void test_out_of_range_channel_is_ignored(void)
 {
     plant_set_duty(&plant, HAL_MAX_CHANNELS, HAL_PWM_MAX);
@@ -95,6 +104,7 @@ int main(void)
     RUN_TEST(test_end_stops_hold_the_motor);
     RUN_TEST(test_encoder_counts_quantize_and_wrap_modulo_16_bits);
     RUN_TEST(test_backlash_delays_the_output_on_reversal);
+    RUN_TEST(test_default_start_is_mid_stroke);
     RUN_TEST(test_out_of_range_channel_is_ignored);
     return UNITY_END();
 }
