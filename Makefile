@@ -19,7 +19,7 @@ PIO_PREP := $(VPY) tools/pio_offline.py
 endif
 PIO := $(PIO_ENV) $(VENV)/bin/pio
 
-.PHONY: all venv deps demo test test-host test-firmware test-system bench fuzz protocol docs sim clean
+.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz bench fuzz protocol docs sim clean
 
 all: test
 
@@ -48,7 +48,7 @@ docs: $(STAMP)
 demo: $(STAMP) protocol
 	$(VENV)/bin/tdcr kin demo
 
-test: test-host test-firmware test-system
+test: test-host test-firmware test-system test-fuzz
 
 test-host: $(STAMP) protocol
 	$(VPY) -m pytest -q tests/host
@@ -65,6 +65,16 @@ sim: $(STAMP) protocol
 
 test-system: $(STAMP) sim
 	$(VPY) -m pytest -q tests/system
+
+# libFuzzer on the firmware's MAVLink parser and dispatcher; `make test` runs a short bounded pass.
+FUZZ_SECONDS ?= 300
+fuzz: $(STAMP) protocol
+	@$(PYTHON) tools/check_deps.py --require fuzz
+	tests/fuzz/run.sh $(FUZZ_SECONDS)
+
+test-fuzz: $(STAMP) protocol
+	@$(PYTHON) tools/check_deps.py --require fuzz
+	tests/fuzz/run.sh 20
 
 bench: $(STAMP) protocol
 	$(VPY) bench/run.py
