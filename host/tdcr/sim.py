@@ -153,15 +153,12 @@ def _free_ports(count: int, first: int) -> list[int]:
 
 
 def controller_layout(robot) -> list[tuple[int, tuple[int, ...]]]:
-    """(actuator count, segment indices) per controller of a robot description.
+    """(actuator count, segment indices) of each sim controller the robot needs.
 
-    The robot file's [[controllers]] tables say which controller drives which segments; without
-    them every segment has its own 3-actuator controller.
+    The robot file's [[controllers]] say which board drives which segments; without them each
+    segment has its own 3-actuator board.
     """
-    controllers = getattr(robot, "controllers", None)
-    if controllers:
-        return [(3 * len(c.segments), tuple(c.segments)) for c in controllers]
-    return [(3, (i,)) for i in range(len(robot.segments))]
+    return [(c.actuators, tuple(c.segments)) for c in robot.controller_configs()]
 
 
 def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
@@ -203,10 +200,11 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
         raise SimError(f"sim firmware {binary} is missing; build it with `make sim`")
     folder = state_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    layout = controller_layout(robot)
-    ports = _free_ports(len(layout), first_port)
+    configs = robot.controller_configs()
+    ports = _free_ports(len(configs), first_port)
     controllers = []
-    for index, ((actuators, segments), port) in enumerate(zip(layout, ports)):
+    for config, port in zip(configs, ports):
+        index, actuators, segments = config.index, config.actuators, tuple(config.segments)
         flash = folder / f"controller{index}.flash"
         if fresh and flash.exists():
             flash.unlink()
