@@ -1,0 +1,186 @@
+"""Provisioning: the identity, geometry and cable-mapping parameters a controller needs, set, verified and saved.
+
+One function, provision(), used by `tdcr flash`, `tdcr chain verify` (through differences())
+and the sim launcher. The values come from the robot description only (docs/robot.md says
+which and why), in the firmware's units: mm, mm/s, degrees.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+from tdcr.errors import ParamError, RobotFileError
+from tdcr.link import Param, ParamClient
+from tdcr.robot import TENDONS_PER_CONTROLLER_SEGMENT, ControllerConfig, Robot
+
+# Parameters the firmware reads at boot only (PARAM_FLAG_REBOOT in firmware/core/params.h).
+REBOOT_PARAMS = frozenset({"CTRL_INDEX", "ACT_COUNT"})
+IDENTITY_PARAMS = ("CTRL_INDEX", "SEG_INDEX", "ACT_COUNT")
+
+
+@dataclass(frozen=True)
+class Change:
+    """One parameter whose value differs from what the robot description asks."""
+
+    name: str
+    old: float | int | None  # None: the controller has no such parameter
+    new: float | int
+
+    def __str__(self) -> str:
+        return f"{self.name}: {_show(self.old)} -> {_show(self.new)}"
+
+
+@dataclass(frozen=True)
+class Report:
+    """What provision() did to one controller."""
+
+    controller: int  # CTRL_INDEX it was given
+    segments: tuple[int, ...]
+    changes: tuple[Change, ...]  # what was (or, in a dry run, would be) set
+    verified: int  # parameters read back equal to the description
+    saved: bool  # stored in flash with MAV_CMD_PREFLIGHT_STORAGE
+    dry_run: bool = False
+
+    @property
+    def reboot_needed(self) -> tuple[str, ...]:
+        """Changed parameters that only take effect after a reboot."""
+        return tuple(c.name for c in self.changes if c.name in REBOOT_PARAMS)
+
+    def lines(self) -> list[str]:
+        segs = ", ".join(map(str, self.segments))
+        head = f"controller {self.controller} (segment{'s' if len(self.segments) > 1 else ''} {segs}):"
+        if not self.changes:
+            saved = ", saved to flash" if self.saved else ""
+            return [f"{head} all {self.verified} parameters already as the robot file says{saved}"]
+        verb = "would set" if self.dry_run else "set"
+        out = [f"{head} {verb} {len(self.changes)} parameter(s)"]
+        out += [f"  {change}" for change in self.changes]
+        if not self.dry_run:
+            out.append(f"  read back {self.verified} parameters: all as the robot file says")
+            out.append("  saved to flash (no reboot)" if self.saved else "  NOT saved: lost at the next reboot "
+                       "(`tdcr param save`)")
+        if self.reboot_needed:
+            out.append(f"  {', '.join(self.reboot_needed)} take effect after a reboot")
+        return out
+
+
+def controller_parameters(robot: Robot, config: ControllerConfig | int) -> dict[str, float | int]:
+    """Every parameter value controller `config` (or its index) of the robot needs, by name.
+
+    Raises RobotFileError when the robot cannot be driven by that board (wrong tendon count).
+    """
+    if isinstance(config, int):
+        configs = robot.controller_configs()
+        if not 0 <= config < len(configs):
+            raise RobotFileError(f"{robot.source}: no controller {config} (controllers 0..{len(configs) - 1})")
+        config = configs[config]
+    act = robot.actuator
+    stroke_mm = act.stroke * 1e3
+    values: dict[str, float | int] = {
+        "CTRL_INDEX": config.index,
+        "SEG_INDEX": config.segments[0],
+        "ACT_COUNT": config.actuators,
+        "STROKE_MIN": 0.0,
+        "STROKE_MAX": stroke_mm,
+        "SPEED_MAX": act.max_speed * 1e3,
+    }
+    for j, k in enumerate(config.segments):
+        seg = robot.segments[k]
+        if seg.tendon_count != TENDONS_PER_CONTROLLER_SEGMENT:
+            raise RobotFileError(f"{robot.source}: segment {k} has {seg.tendon_count} tendons; a controller "
+                                 f"drives {TENDONS_PER_CONTROLLER_SEGMENT} per segment")
+        values[f"SEG{j + 1}_LENGTH"] = seg.length * 1e3
+        values[f"SEG{j + 1}_RADIUS"] = seg.tendon_radius * 1e3
+        for t, angle in enumerate(seg.tendon_angles):
+            # The firmware keeps -360..360; the same angle wrapped to 0..360 always fits.
+            values[f"SEG{j + 1}_ANG{t + 1}"] = math.degrees(angle) % 360.0
+        values[f"SEG{j + 1}_SECTIONS"] = seg.sections
+        # A cable ending at segment k runs straight through segments 0..k at home.
+        straight_mm = sum(s.length for s in robot.segments[:k + 1]) * 1e3
+        for t in range(TENDONS_PER_CONTROLLER_SEGMENT):
+            n = j * TENDONS_PER_CONTROLLER_SEGMENT + t + 1
+            # Firmware: cable = CABLE0 + sign * position, position 0 at the retracted end stop.
+            if config.cable_pull == "retract":
+                values[f"ACT{n}_REV"] = 0
+                values[f"ACT{n}_CABLE0"] = straight_mm - (stroke_mm - act.home_position * 1e3)
+            else:
+                values[f"ACT{n}_REV"] = 1
+                values[f"ACT{n}_CABLE0"] = straight_mm + act.home_position * 1e3
+            values[f"ACT{n}_HOME"] = straight_mm
+            if config.encoder_reversed is not None:
+                values[f"ACT{n}_ENC_REV"] = int(config.encoder_reversed[n - 1])
+    return values
+
+
+def _float32(value: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", float(value)))[0]
+
+
+def same_value(current: float | int, wanted: float | int) -> bool:
+    """Equal as the controller stores them (32-bit floats)."""
+    return _float32(current) == _float32(wanted)
+
+
+def _show(value: float | int | None) -> str:
+    if value is None:
+        return "(missing)"
+    if isinstance(value, int):
+        return str(value)
+    return f"{_float32(value):.6g}"
+
+
+def differences(current: dict[str, Param], wanted: dict[str, float | int]) -> list[Change]:
+    """The wanted values a parameter listing does not have, in the order of `wanted`."""
+    changes = []
+    for name, value in wanted.items():
+        param = current.get(name)
+        if param is None or not same_value(param.value, value):
+            changes.append(Change(name, None if param is None else param.value, value))
+    return changes
+
+
+def _order(changes: list[Change]) -> list[Change]:
+    # SEG_INDEX last: until a board has its whole configuration it stays unassigned, so an
+    # interrupted provisioning never leaves a half-configured board claiming a segment.
+    return sorted(changes, key=lambda c: c.name == "SEG_INDEX")
+
+
+def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int, save: bool = True,
+              dry_run: bool = False) -> Report:
+    """Give one controller everything the robot description says it needs.
+
+    Reads every parameter, sets those that differ, reads them all back and compares, then saves
+    them to flash (MAV_CMD_PREFLIGHT_STORAGE) unless save=False. Never reboots: CTRL_INDEX and
+    ACT_COUNT changes take effect at the next reboot (Report.reboot_needed says which); the
+    segment index, geometry and cable mapping take effect at once. The controller must be
+    disarmed. Raises ParamError when a value is not taken or does not read back.
+    """
+    if isinstance(config, int):
+        config = robot.controller_configs()[config]
+    wanted = controller_parameters(robot, config)
+    current = params.list()
+    missing = [name for name in wanted if name not in current]
+    if missing:
+        raise ParamError(f"{params.who} has no parameter {', '.join(missing[:4])}"
+                         f"{' ...' if len(missing) > 4 else ''}: its firmware is older than this host "
+                         f"(reflash it with `tdcr flash --segment {config.segments[0]}`)")
+    changes = _order(differences(current, wanted))
+    if dry_run:
+        return Report(config.index, config.segments, tuple(changes), 0, False, dry_run=True)
+    for change in changes:
+        try:
+            params.set(change.name, change.new, current[change.name].type)
+        except ParamError as exc:
+            raise ParamError(f"{exc} (parameters of the stroke, cable direction and segment index "
+                             f"only change while disarmed: disarm first)") from None
+    after = params.list() if changes else current
+    wrong = differences(after, wanted)
+    if wrong:
+        raise ParamError(f"{params.who}: read back after setting, {len(wrong)} parameter(s) differ: "
+                         + "; ".join(str(c) for c in wrong[:4]))
+    if save:
+        # Even with nothing changed: values set earlier without a save would be lost at reboot.
+        params.save()
+    return Report(config.index, config.segments, tuple(changes), len(wanted), save)
