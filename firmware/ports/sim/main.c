@@ -14,6 +14,7 @@
 /* One plant/firmware step per simulated 100 us: 10 plant steps per 1 kHz control tick, so the
  * loop sees time advance in realistic increments between its ticks. */
 #define SIM_STEP_US 100u
+#define SIM_STEPS_PER_SLICE 10u
 
 static volatile sig_atomic_t stop_requested;
 
@@ -110,9 +111,13 @@ int main(int argc, char **argv)
     const app_options_t app_options = {overrides, sizeof overrides / sizeof overrides[0]};
     app_init(&app_options);
     while (!stop_requested) {
+        /* The socket and the wall clock are touched once per simulated millisecond: per-step
+         * syscalls would cost a quarter of a core per controller at real time. */
         sim_board_service_link();
-        app_poll();
-        sim_board_advance(SIM_STEP_US);
+        for (unsigned step = 0; step < SIM_STEPS_PER_SLICE; step++) {
+            app_poll();
+            sim_board_advance(SIM_STEP_US);
+        }
         sim_board_pace();
     }
     return 0;
