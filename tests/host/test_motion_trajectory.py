@@ -74,6 +74,15 @@ def test_line_move_keeps_the_tip_on_the_straight_line(extended):
     assert np.allclose(traj.tip_at(traj.duration), goal)
 
 
+def test_line_on_a_two_dof_segment_follows_its_workspace_surface(proto):
+    start = proto.home_cables()
+    goal = proto.tip_from_cables(proto.cables_from_arcs([Arc(0.22, 4.0, 0.5)]))
+    traj = line_move(proto, start, goal)
+    assert 0 < traj.line_deviation < 0.01  # the dome bulges away from the chord
+    assert np.linalg.norm(proto.tip_from_cables(traj.end) - goal) < 1e-4
+    assert np.all(traj.peak_speed() <= proto.speed_max * SPEED_MARGIN * (1 + 1e-6))
+
+
 def test_unreachable_target_says_how_far_and_where(proto):
     with pytest.raises(MotionError, match="outside the reachable workspace.*mm away"):
         line_move(proto, proto.home_cables(), [0.0, 0.0, 0.5])

@@ -12,6 +12,7 @@ from tdcr.errors import TdcrError
 # `func` on its parsers; a function returns an exit code (0 when it returns None).
 COMMAND_MODULES = [
     "tdcr.cli.kin",
+    "tdcr.cli.robot",
     "tdcr.cli.sim",
 ]
 

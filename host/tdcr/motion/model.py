@@ -32,10 +32,12 @@ class IKOutcome:
         """Why a target is not reached, in words a user at the robot can act on."""
         if self.reachable:
             return ""
-        p = self.position
-        return (f"target ({target[0]:.4f}, {target[1]:.4f}, {target[2]:.4f}) m is outside the reachable "
-                f"workspace (curvature, stroke or cable-slack limits): the nearest reachable tip is "
-                f"({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m, {self.error * 1000:.1f} mm away")
+        def xyz(p):  # rounded first so that -1e-17 prints as 0.0000, not -0.0000
+            return ", ".join(f"{round(float(v), 4) + 0.0:.4f}" for v in p)
+
+        return (f"target ({xyz(target)}) m is outside the reachable workspace (curvature, stroke or "
+                f"cable-slack limits): the nearest reachable tip is ({xyz(self.position)}) m, "
+                f"{self.error * 1000:.1f} mm away")
 
 
 class KinematicModel:

@@ -55,6 +55,48 @@ class StreamResult:
     late_ticks: int  # ticks the host sent later than their lead allowed
 
 
+class Feed:
+    """What a stream sends: cable lengths and velocities at each robot time, until it says done."""
+
+    def sample(self, robot_time: float) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def done(self, robot_now: float, measured: np.ndarray | None) -> bool:
+        """Called after each tick with the robot time now due at the controllers."""
+        raise NotImplementedError
+
+    def progress(self, robot_time: float, lengths: np.ndarray, measured: np.ndarray | None) -> Progress:
+        return Progress(0.0, robot_time, lengths, measured, None)
+
+
+class TrajectoryFeed(Feed):
+    """A trajectory, then its end held until the cables are within tolerance or a timeout passes."""
+
+    def __init__(self, trajectory: Trajectory, settle_tolerance: float, settle_timeout: float):
+        self.trajectory = trajectory
+        self.settle_tolerance = settle_tolerance
+        self.settle_timeout = settle_timeout
+        self.settled = False
+
+    def sample(self, robot_time):
+        return self.trajectory.sample(min(robot_time, self.trajectory.duration))
+
+    def done(self, robot_now, measured):
+        past_end = robot_now - self.trajectory.duration
+        if past_end < 0:
+            return False
+        if measured is not None and np.max(np.abs(measured - self.trajectory.end)) <= self.settle_tolerance:
+            self.settled = True
+            return True
+        return past_end >= self.settle_timeout
+
+    def progress(self, robot_time, lengths, measured):
+        duration = self.trajectory.duration
+        fraction = min(robot_time / duration, 1.0) if duration > 0 else 1.0
+        return Progress(fraction, min(robot_time, duration), lengths, measured,
+                        self.trajectory.tip_at(min(robot_time, duration)))
+
+
 class Streamer:
     """Sends trajectories over a RobotLink to the segments given by `slices` (robot segment -> actuators)."""
 
@@ -112,10 +154,18 @@ class Streamer:
         """Stream the trajectory, then hold its end until the cables are within settle_tolerance (m)
         or settle_timeout robot seconds pass. Raises MotionError / LinkLostError after stopping the
         robot; raises MotionInterrupted after disarming on Ctrl-C or stop_event."""
+        feed = TrajectoryFeed(trajectory, settle_tolerance, settle_timeout)
+        result = self.stream(feed, on_progress)
+        result.settled = feed.settled
+        result.robot_seconds = trajectory.duration
+        return result
+
+    def stream(self, feed: Feed, on_progress: Callable[[Progress], None] | None = None) -> StreamResult:
+        """Stream any feed until it is done, with the same safe stops as run()."""
         self.check_ready()
         started = time.monotonic()
         try:
-            return self._stream(trajectory, on_progress, settle_tolerance, settle_timeout, started)
+            return self._stream(feed, on_progress, started)
         except KeyboardInterrupt:
             problems = self.link.stop_all(estop=False)
             message = "interrupted: every controller was disarmed (the lead screws hold the pose)"
@@ -172,20 +222,15 @@ class Streamer:
         if problem:
             raise MotionError(f"motion stopped: {problem}")
 
-    def _stream(self, trajectory: Trajectory, on_progress, settle_tolerance: float,
-                settle_timeout: float, started: float) -> StreamResult:
+    def _stream(self, feed: Feed, on_progress, started: float) -> StreamResult:
         scale = self.time_scale()
         period = max(1.0 / (self.rate_hz * scale), 1.0 / MAX_HOST_RATE_HZ)  # host s between ticks
         lead = max(self.lead_time / scale, MIN_HOST_LEAD_S)  # host s
         self.host_period, self.host_lead = period, lead
         host_start = time.monotonic() + lead
-        host_duration = trajectory.duration / scale
-        hold_host = settle_timeout / scale
         next_refresh = time.monotonic()
         late = 0
         k = 0
-        settled = False
-        end = trajectory.end
         while True:
             host_due = host_start + k * period
             send_at = host_due - lead
@@ -195,8 +240,8 @@ class Streamer:
             elif now - send_at > lead / 2:
                 late += 1  # half the margin gone: the controller may have interpolated past it
             self._check()
-            robot_time = min(k * period * scale, trajectory.duration)
-            lengths, velocity = trajectory.sample(robot_time)
+            robot_time = k * period * scale
+            lengths, velocity = feed.sample(robot_time)
             self._send_tick(lengths, velocity, host_due, period, first=(k == 0))
             if time.monotonic() >= next_refresh:
                 # Keep the clock fits fresh while streaming: crystals drift, fits get better.
@@ -205,17 +250,12 @@ class Streamer:
                 next_refresh = time.monotonic() + 1.0 / self.clock_refresh_hz
             measured = self.measured()
             if on_progress is not None:
-                on_progress(Progress(min(robot_time / trajectory.duration, 1.0) if trajectory.duration else 1.0,
-                                     robot_time, lengths, measured, trajectory.tip_at(robot_time)))
+                on_progress(feed.progress(robot_time, lengths, measured))
             k += 1
-            past_end = k * period - host_duration  # host seconds since the last trajectory point
-            if past_end >= lead:
-                # The end point is due at the controllers by now; hold it until the cables get there.
-                if measured is not None and np.max(np.abs(measured - end)) <= settle_tolerance:
-                    settled = True
-                    break
-                if past_end >= lead + hold_host:
-                    break
+            # Robot time the controllers are at now: the newest point is still `lead` ahead.
+            robot_now = (time.monotonic() - host_start) * scale
+            if feed.done(robot_now, measured):
+                break
         return StreamResult(setpoints=k, host_seconds=time.monotonic() - started,
-                            robot_seconds=trajectory.duration, measured=self.measured(),
-                            settled=settled, late_ticks=late)
+                            robot_seconds=k * period * scale, measured=self.measured(),
+                            settled=False, late_ticks=late)

@@ -20,6 +20,9 @@ from tdcr.motion.model import KinematicModel
 # and clock-rate estimates and interpolation may add a little.
 SPEED_MARGIN = 0.95
 LINE_STEP = 0.002  # m between IK points along a straight tip line
+# Largest cable change between neighbouring line points, per m of tip step: well above what a
+# smooth path needs (about tendon radius / bend radius), well below a branch switch.
+JUMP_FACTOR = 5.0
 
 
 class Profile:
@@ -94,6 +97,7 @@ class Trajectory:
     profile: Profile | None = None
     tips: np.ndarray | None = None  # (K, 3)
     pace: str = ""  # what limited the duration, for messages
+    line_deviation: float = 0.0  # m, largest distance of the planned tip from a requested line
     _cache: dict = field(default_factory=dict, repr=False)
 
     def _param(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,8 +209,11 @@ def line_move(model: KinematicModel, start_cables: Sequence[float], goal: Sequen
               step: float = LINE_STEP) -> Trajectory:
     """Straight tip line from where start_cables put it to goal, through IK at points `step` apart.
 
-    Raises MotionError when the goal, or a point on the way, is out of reach (with the nearest
-    reachable tip and how far off it is).
+    The goal must be reachable (MotionError with the nearest reachable tip otherwise). A point on
+    the way that is not (a 2-DOF segment's workspace is a curved surface, so no straight line
+    between two of its points stays on it) is replaced by its nearest reachable point: the tip
+    follows the line as closely as the robot can; `line_deviation` says how closely. A path whose
+    cables jump between neighbouring points (IK switching branch) is refused.
     """
     start_cables = np.asarray(start_cables, dtype=float)
     goal = np.asarray(goal, dtype=float)
@@ -219,16 +226,21 @@ def line_move(model: KinematicModel, start_cables: Sequence[float], goal: Sequen
     count = max(1, int(math.ceil(np.linalg.norm(goal - start_tip) / step)))
     tips = [start_tip]
     knots = [start_cables]
+    deviation = 0.0
     for i in range(1, count + 1):
         point = start_tip + (goal - start_tip) * (i / count)
         outcome = model.solve(point, near_cables=knots[-1])
-        if not outcome.reachable:
-            raise MotionError(f"the straight line to the target leaves the workspace {i * step * 1000:.0f} mm "
-                              f"from the start: {outcome.reason(point)}; move in joint space instead "
-                              f"(--path joint) or through a point in between")
-        tips.append(point)
+        jump = float(np.max(np.abs(outcome.cables - knots[-1])))
+        if jump > JUMP_FACTOR * step + 1e-4:
+            raise MotionError(f"no smooth path along the straight line: the cables would jump by "
+                              f"{jump * 1000:.1f} mm near ({point[0]:.4f}, {point[1]:.4f}, {point[2]:.4f}) m; "
+                              f"move in joint space instead (--path joint) or through a point in between")
+        deviation = max(deviation, outcome.error)
+        tips.append(outcome.position)
         knots.append(outcome.cables)
-    return time_scaled_path(model, np.array(knots), speed_scale, profile, tips=np.array(tips))
+    trajectory = time_scaled_path(model, np.array(knots), speed_scale, profile, tips=np.array(tips))
+    trajectory.line_deviation = deviation
+    return trajectory
 
 
 def waypoints(model: KinematicModel, times: Sequence[float], cables: Sequence[Sequence[float]],

@@ -1,0 +1,163 @@
+"""The robot commands end to end against fake controllers: refusals with remedies, move, play, record,
+jog driven through a pipe, and validate on recordings and Tracker exports."""
+
+import os
+import re
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from fake_controller import ARMED, DISARMED, ESTOP, FakeController
+from tdcr.cli import main
+from tdcr.kinematics import Arc
+from tdcr.motion import KinematicModel
+from tdcr.robot import load_robot
+
+SCALE = 10.0  # fake clocks 10x real time: a 5 s move takes 0.5 s
+
+
+@pytest.fixture
+def fake():
+    controller = FakeController(time_scale=SCALE).start()
+    yield controller
+    controller.stop()
+
+
+def tdcr(fake, *argv):
+    return main([argv[0], "--connect", fake.connection, "--timeout", "2", *argv[1:]])
+
+
+def bent_tip(kappa=2.0, phi=0.0):
+    model = KinematicModel(load_robot("prototype"))
+    return model.tip_from_cables(model.cables_from_arcs([Arc(0.22, kappa, phi)]))
+
+
+def test_move_refuses_until_homed_and_armed_and_never_arms_itself(fake, capsys):
+    target = ",".join(f"{v:.5f}" for v in bent_tip())
+    assert tdcr(fake, "move", "--robot", "prototype", "--position", target) == 4
+    assert "not homed: run `tdcr home`" in capsys.readouterr().err
+    assert tdcr(fake, "home") == 0
+    assert "homed" in capsys.readouterr().out
+    assert tdcr(fake, "move", "--robot", "prototype", "--position", target) == 4
+    assert "run `tdcr arm` right before, or pass --arm" in capsys.readouterr().err
+    assert fake.state == DISARMED and not fake.setpoints
+
+
+def test_move_reaches_a_reachable_target_and_reports_the_tip_error(fake, capsys):
+    assert tdcr(fake, "home") == 0
+    target = bent_tip(2.0, 0.5)
+    code = tdcr(fake, "move", "--robot", "prototype", "--position", ",".join(f"{v:.6f}" for v in target),
+                "--arm", "--speed-scale", "0.9")
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "mm from the target" in out.out and "disarmed" in out.out
+    error_mm = float(out.out.split(" mm from the target")[0].split(", ")[-1])
+    assert error_mm < 1.0
+    assert fake.state == DISARMED  # left safe, no watchdog fault
+    assert not fake.faults
+
+
+def test_unreachable_target_is_refused_with_the_nearest_reachable_tip(fake, capsys):
+    fake.faults = 0
+    assert tdcr(fake, "move", "--robot", "prototype", "--position", "0,0,0.3", "--arm") == 4
+    err = capsys.readouterr().err
+    assert "outside the reachable workspace" in err and "nearest reachable tip" in err
+    assert not fake.setpoints
+
+
+def test_fault_is_reported_with_clear_as_remedy(fake, capsys):
+    fake.inject_fault(2)
+    assert tdcr(fake, "move", "--robot", "prototype", "--position", "0,0,0.22", "--arm") == 4
+    err = capsys.readouterr().err
+    assert "ENCODER_STALL" in err and "then `tdcr clear` and `tdcr arm`" in err
+    assert tdcr(fake, "clear") == 0
+    assert fake.state == DISARMED
+    assert tdcr(fake, "estop") == 0 and fake.state == ESTOP
+    assert tdcr(fake, "arm") == 4
+    assert "tdcr clear" in capsys.readouterr().err
+
+
+def test_status_lists_state_faults_cables_and_tip(fake, capsys):
+    assert tdcr(fake, "status", "--robot", "prototype") == 0
+    out = capsys.readouterr().out
+    assert "controller 0 (segment 0) on udpout:127.0.0.1" in out
+    assert "DISARMED, faults: NOT_HOMED" in out and "220.00 220.00 220.00 mm" in out
+    assert "tip +0.0000 +0.0000 +0.2200 m" in out
+
+
+def test_play_poses_with_recording_then_validate_it(fake, tmp_path, capsys):
+    fake.faults = 0
+    play = tmp_path / "bend.csv"
+    rows = ["t,x,y,z"] + [f"{t},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f}"
+                          for t, p in ((0, bent_tip(0.5)), (4, bent_tip(1.5)), (8, bent_tip(0.5)))]
+    play.write_text("\n".join(rows) + "\n")
+    recording = tmp_path / "rec.csv"
+    code = tdcr(fake, "play", str(play), "--robot", "prototype", "--arm", "--record", str(recording))
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    lines = recording.read_text().splitlines()
+    assert lines[0].startswith("# tdcr recording") and lines[1].startswith("t,x,y,z,x_target")
+    assert len(lines) > 50
+    plot = tmp_path / "fig9.png"
+    assert main(["validate", str(recording), "--plot", str(plot)]) == 0
+    out = capsys.readouterr().out
+    assert "RMSE (seed Eq. 8)" in out and plot.stat().st_size > 1000
+    total = float(out.splitlines()[2].split()[-2])
+    assert total < 0.005  # the fake follows its setpoints within its speed limit
+
+
+def test_validate_tracker_export_against_a_reference(tmp_path, capsys):
+    reference = tmp_path / "desired.csv"
+    t = np.linspace(0, 10, 11)
+    reference.write_text("t,x,y,z\n" + "\n".join(f"{ti},{0.01 * ti},0,{0.22 - 0.005 * ti}" for ti in t) + "\n")
+    tracker = tmp_path / "test1.txt"
+    # Tracker: mass-point line, tab-separated t/x/y, an untracked frame left empty; video x -> robot x,
+    # video y -> robot z. Offsets: x +3 mm everywhere, z -4 mm everywhere: RMSE 3, 4 and 5 mm.
+    body = [f"{ti + 2.0}\t{0.01 * ti + 0.003}\t{0.22 - 0.005 * ti - 0.004}" for ti in t]
+    body[5] = f"{t[5] + 2.0}\t\t"
+    tracker.write_text("mass A\nt\tx\ty\n" + "\n".join(body) + "\n")
+    assert main(["validate", str(tracker), "--reference", str(reference), "--json"]) == 0
+    import json
+    result = json.loads(capsys.readouterr().out)["mass A"]
+    assert result["x"] == pytest.approx(0.003, abs=1e-9)
+    assert result["z"] == pytest.approx(0.004, abs=1e-9)
+    assert result["total"] == pytest.approx(0.005, abs=1e-9)
+    assert result["n"] == 10 and "y" not in result
+
+
+def test_jog_through_a_pipe_moves_and_explains_unreachable_targets(fake, monkeypatch, capsys):
+    fake.faults = 0
+    read_fd, write_fd = os.pipe()
+
+    class PipeStdin:
+        def fileno(self):
+            return read_fd
+
+    monkeypatch.setattr("sys.stdin", PipeStdin())
+
+    def type_keys():
+        time.sleep(0.8)
+        for key in ("r", "+", "d", "d"):  # +z is out of reach: the segment cannot stretch
+            os.write(write_fd, key.encode())
+            time.sleep(0.1)
+        time.sleep(1.0)
+        os.write(write_fd, b"q")
+
+    threading.Thread(target=type_keys, daemon=True).start()
+    code = tdcr(fake, "jog", "--robot", "prototype", "--arm", "--step", "5")
+    os.close(write_fd)
+    os.close(read_fd)
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "unreachable: target (0.0000, 0.0000, 0.2250) m is outside" in out.out
+    assert "step 10.0 mm" in out.out
+    # Two 10 mm steps in +x, each onto the nearest point of the segment's curved workspace.
+    assert re.search(r"target    x \+0\.0(19|20)\d  y \+0\.0000", out.out)
+    assert "nearest reachable point" in out.out
+    assert "controller 0 (segment 0): ARMED" in out.out
+    assert fake.state == DISARMED
+    # It really moved: the last setpoints bend the segment toward +x.
+    final = fake.setpoints[-1][2]
+    assert final[1] > final[0]  # the tendon at 90 deg is not the one shortened for +x
