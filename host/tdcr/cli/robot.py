@@ -75,6 +75,9 @@ def register(subparsers) -> None:
     move.add_argument("--path", choices=("line", "joint"), default="line",
                       help="line: straight tip line (default); joint: straight in cable space")
     move.add_argument("--profile", choices=("min-jerk", "trapezoid"), default="min-jerk")
+    move.add_argument("--tolerance", type=float, default=1.0, metavar="MM",
+                      help="go to the nearest reachable tip when it is at most this far from the target "
+                           "(a 2-DOF segment reaches only a curved surface; default 1 mm)")
     _stream_options(move)
     move.set_defaults(func=run_move)
 
@@ -470,11 +473,12 @@ def run_move(args) -> int:
         _refuse_unless_ready(link, args.arm, "move")
         start = _measured_cables(link, model)
         profile = make_profile(args.profile)
+        tolerance = args.tolerance / 1000.0
         if args.path == "line":
-            trajectory = line_move(model, start, target, args.speed_scale, profile)
+            trajectory = line_move(model, start, target, args.speed_scale, profile, goal_tolerance=tolerance)
         else:
             outcome = model.solve(target, near_cables=start)
-            if not outcome.reachable:
+            if not outcome.reachable and outcome.error > tolerance:
                 raise MotionError(outcome.reason(target))
             trajectory = joint_move(model, start, outcome.cables, args.speed_scale, profile)
         return _run_stream(args, link, model, trajectory, target, robot.name)

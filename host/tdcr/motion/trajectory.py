@@ -206,10 +206,11 @@ def joint_move(model: KinematicModel, start: Sequence[float], goal: Sequence[flo
 
 def line_move(model: KinematicModel, start_cables: Sequence[float], goal: Sequence[float],
               speed_scale: float = 1.0, profile: Profile | None = None,
-              step: float = LINE_STEP) -> Trajectory:
+              step: float = LINE_STEP, goal_tolerance: float = 0.0) -> Trajectory:
     """Straight tip line from where start_cables put it to goal, through IK at points `step` apart.
 
-    The goal must be reachable (MotionError with the nearest reachable tip otherwise). A point on
+    The goal must be reachable, or its nearest reachable point at most goal_tolerance (m) away,
+    which then becomes the goal (MotionError with the nearest reachable tip otherwise). A point on
     the way that is not (a 2-DOF segment's workspace is a curved surface, so no straight line
     between two of its points stays on it) is replaced by its nearest reachable point: the tip
     follows the line as closely as the robot can; `line_deviation` says how closely. A path whose
@@ -221,8 +222,9 @@ def line_move(model: KinematicModel, start_cables: Sequence[float], goal: Sequen
         raise MotionError(f"target {goal.tolist()} must be 3 finite coordinates in m")
     start_tip = model.tip_from_cables(start_cables)
     final = model.solve(goal, near_cables=start_cables)
-    if not final.reachable:
+    if not final.reachable and final.error > goal_tolerance:
         raise MotionError(final.reason(goal))
+    goal = final.position
     count = max(1, int(math.ceil(np.linalg.norm(goal - start_tip) / step)))
     tips = [start_tip]
     knots = [start_cables]
