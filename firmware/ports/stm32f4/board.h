@@ -1,0 +1,51 @@
+/* Board selection of the stm32f4 port: what differs between the Nucleo-F446RE and QEMU's netduinoplus2. */
+#ifndef TDCR_STM32F4_BOARD_H
+#define TDCR_STM32F4_BOARD_H
+
+/*
+ * The release image targets the Nucleo-F446RE. The QEMU image (built with -DTDCR_BOARD_QEMU)
+ * runs the same drivers on QEMU 7.2's netduinoplus2 (an STM32F405), whose emulation differs from
+ * silicon in ways the port must know about (measured, see docs/hardware.md):
+ *  - RCC and the FLASH interface are stubs reading 0: the PLL never reports lock, yet the CPU and
+ *    SysTick run at a fixed 168 MHz, so the clock code trusts the configured frequency;
+ *  - the USART raises RXNE interrupts but never TXE ones, so transmit is drained from the main loop;
+ *  - TIM2-5 are plain up-counters, TIM1/TIM8 are stubs: encoder counts come from the plant model
+ *    (firmware/ports/sim/plant.c) linked into the image, driven by the commanded duties;
+ *  - flash is read-only: parameter pages live in RAM that survives a reset (not a power cycle);
+ *  - the IWDG is a stub: a SysTick-driven stand-in with the same timeout resets a hung loop;
+ *  - the unique-id area at 0x1FFF7A10 is unmapped (reading it faults): the id is synthetic.
+ */
+
+#include "ports/stm32f4/regs.h"
+
+#define BOARD_SYSCLK_HZ 168000000u
+#define BOARD_SERIAL_BAUD 115200u   /* the host link's default (host/tdcr/link/channel.py) */
+
+#if defined(TDCR_BOARD_QEMU)
+#define BOARD_SERIAL_USART USART1   /* QEMU's -serial is USART1 */
+#define BOARD_SERIAL_IRQN USART1_IRQN
+#define BOARD_SERIAL_ON_APB2 1
+#define BOARD_CLOCK_FIXED_BY_EMULATOR 1
+#define BOARD_SERIAL_TX_POLLED 1
+#define BOARD_SIMULATED_PLANT 1
+#define BOARD_FLASH_IN_RAM 1
+#define BOARD_WATCHDOG_EMULATED 1
+#define BOARD_UID_SYNTHETIC 1
+#else
+#define BOARD_SERIAL_USART USART2   /* PA2/PA3, wired to the ST-LINK virtual COM port */
+#define BOARD_SERIAL_IRQN USART2_IRQN
+#define BOARD_SERIAL_ON_APB2 0
+#define BOARD_CLOCK_FIXED_BY_EMULATOR 0
+#define BOARD_SERIAL_TX_POLLED 0
+#define BOARD_SIMULATED_PLANT 0
+#define BOARD_FLASH_IN_RAM 0
+#define BOARD_WATCHDOG_EMULATED 0
+#define BOARD_UID_SYNTHETIC 0
+#endif
+
+/* Interrupt priorities (0 = most urgent, 15 = least; 4 bits implemented). Serial receive must
+ * preempt the tick so a byte is never lost while the SysTick handler runs. */
+#define IRQ_PRIORITY_SERIAL 4
+#define IRQ_PRIORITY_SYSTICK 8
+
+#endif /* TDCR_STM32F4_BOARD_H */

@@ -1,0 +1,23 @@
+/* Serial link of the stm32f4 port: one USART, interrupt-driven receive and transmit rings. */
+#ifndef TDCR_STM32F4_SERIAL_H
+#define TDCR_STM32F4_SERIAL_H
+
+#include <stdint.h>
+
+#include "ports/stm32f4/clock.h"
+
+/* Ring sizes (powers of two). 115200 baud moves 11.5 bytes per 1 ms control tick, so receive
+ * holds ~44 ms of traffic; transmit holds ~89 ms, several telemetry periods. */
+#define SERIAL_RX_RING_BYTES 512u
+#define SERIAL_TX_RING_BYTES 1024u
+
+void serial_init(const clock_tree_t *clocks);
+
+/* Move queued bytes into the USART from the main loop, on boards whose USART raises no
+ * transmit interrupt (QEMU); a no-op elsewhere. */
+void serial_poll(void);
+
+/* Bytes dropped because the receive ring was full, or lost by the USART (overrun/framing). */
+uint32_t serial_rx_dropped(void);
+
+#endif /* TDCR_STM32F4_SERIAL_H */

@@ -1,0 +1,92 @@
+/* Startup of the stm32f4 port: vector table, RAM initialisation, FPU enable, fault handling. */
+#include <stdint.h>
+
+#include "hal/hal.h"
+#include "ports/stm32f4/regs.h"
+#include "ports/stm32f4/reset.h"
+
+/* Linker script symbols (stm32f4_sections.ld). */
+extern uint32_t _estack;
+extern uint32_t _sidata, _sdata, _edata;   /* .data (and .ramfunc): load address, run range */
+extern uint32_t _sbss, _ebss;
+
+int main(void);
+
+void Reset_Handler(void);
+void Default_Handler(void);
+void HardFault_Handler(void);
+void SysTick_Handler(void);
+void USART1_IRQHandler(void);
+void USART2_IRQHandler(void);
+
+/* Exceptions and interrupts the port does not use end in Default_Handler, which treats them
+ * as a fault: an unexpected interrupt means the firmware is not what we think it is. */
+void NMI_Handler(void) __attribute__((weak, alias("Default_Handler")));
+void MemManage_Handler(void) __attribute__((weak, alias("Default_Handler")));
+void BusFault_Handler(void) __attribute__((weak, alias("Default_Handler")));
+void UsageFault_Handler(void) __attribute__((weak, alias("Default_Handler")));
+void SVC_Handler(void) __attribute__((weak, alias("Default_Handler")));
+void DebugMon_Handler(void) __attribute__((weak, alias("Default_Handler")));
+void PendSV_Handler(void) __attribute__((weak, alias("Default_Handler")));
+
+#define CORE_EXCEPTIONS 16
+#define DEVICE_IRQS 97   /* STM32F446 (the F405 has 82; the extra entries are never fetched) */
+
+typedef void (*vector_t)(void);
+
+/* Ranges fill the defaults first, then single entries override them: that is the point here. */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Woverride-init"
+__attribute__((section(".isr_vector"), used))
+const vector_t vector_table[CORE_EXCEPTIONS + DEVICE_IRQS] = {
+    [0] = (vector_t)&_estack,
+    [1] = Reset_Handler,
+    [2] = NMI_Handler,
+    [3] = HardFault_Handler,
+    [4] = MemManage_Handler,
+    [5] = BusFault_Handler,
+    [6] = UsageFault_Handler,
+    [7 ... 10] = Default_Handler,   /* reserved */
+    [11] = SVC_Handler,
+    [12] = DebugMon_Handler,
+    [13] = Default_Handler,         /* reserved */
+    [14] = PendSV_Handler,
+    [15] = SysTick_Handler,
+    [CORE_EXCEPTIONS ... CORE_EXCEPTIONS + DEVICE_IRQS - 1] = Default_Handler,
+    [CORE_EXCEPTIONS + USART1_IRQN] = USART1_IRQHandler,
+    [CORE_EXCEPTIONS + USART2_IRQN] = USART2_IRQHandler,
+};
+#pragma GCC diagnostic pop
+
+void Reset_Handler(void)
+{
+    /* Full access to the FPU (CP10/CP11) before any code that may use it. */
+    SCB_CPACR |= SCB_CPACR_CP10_CP11_FULL;
+    dsb();
+    isb();
+    SCB->VTOR = (uint32_t)vector_table;
+
+    uint32_t *src = &_sidata;
+    for (uint32_t *dst = &_sdata; dst < &_edata;) {
+        *dst++ = *src++;
+    }
+    for (uint32_t *dst = &_sbss; dst < &_ebss;) {
+        *dst++ = 0;
+    }
+    main();
+    for (;;) {
+    }
+}
+
+/* A fault leaves the CPU in an unknown state: stop the actuators and reset. On silicon the reset
+ * reports SOFTWARE (the IWDG would reset a handler that hangs here anyway); the core then boots
+ * disarmed and the host sees the reset cause and the missing heartbeats. */
+void HardFault_Handler(void)
+{
+    reset_now(HAL_RESET_UNKNOWN);
+}
+
+void Default_Handler(void)
+{
+    reset_now(HAL_RESET_UNKNOWN);
+}

@@ -1,0 +1,74 @@
+/* Time base of the stm32f4 port: SysTick interrupt counts milliseconds, hal_micros interpolates. */
+#include "ports/stm32f4/systick.h"
+
+#include <stdbool.h>
+
+#include "hal/hal.h"
+#include "ports/stm32f4/board.h"
+#include "ports/stm32f4/watchdog.h"
+
+static volatile uint32_t tick_ms;
+static uint32_t cycles_per_us;
+static uint32_t reload;          /* SysTick LOAD: cycles per millisecond - 1 */
+
+void systick_init(uint32_t sysclk_hz)
+{
+    cycles_per_us = sysclk_hz / 1000000u;
+    reload = sysclk_hz / 1000u - 1u;
+    SYSTICK->CTRL = 0;
+    SYSTICK->LOAD = reload;
+    SYSTICK->VAL = 0;
+    SCB->SHP[SCB_SHP_SYSTICK] = (uint8_t)(IRQ_PRIORITY_SYSTICK << 4);
+    SYSTICK->CTRL = SYSTICK_CTRL_CLKSOURCE_CPU | SYSTICK_CTRL_TICKINT | SYSTICK_CTRL_ENABLE;
+}
+
+void SysTick_Handler(void)
+{
+    tick_ms = tick_ms + 1u;
+    watchdog_on_tick();   /* integer-only; a no-op unless the board emulates the watchdog */
+}
+
+uint32_t systick_millis(void)
+{
+    return tick_ms;
+}
+
+uint32_t hal_micros(void)
+{
+    uint32_t ms, down, pending;
+    /* Read the millisecond count and the down-counter as one pair: retry if a tick was taken
+     * in between. If the counter wrapped but its interrupt has not run yet (it is pending, e.g.
+     * masked for a few cycles), the millisecond count is one behind the counter. */
+    do {
+        ms = tick_ms;
+        down = SYSTICK->VAL;
+        pending = SCB->ICSR & SCB_ICSR_PENDSTSET;
+    } while (ms != tick_ms);
+    if (pending != 0 && down > reload / 2u) {
+        ms += 1u;
+    }
+    return ms * 1000u + (reload - down) / cycles_per_us;
+}
+
+static bool wrap_pending_before_mask;
+
+void systick_masked_begin(void)
+{
+    (void)SYSTICK->CTRL;  /* clear COUNTFLAG: only wraps from here on are counted by the caller */
+    wrap_pending_before_mask = (SCB->ICSR & SCB_ICSR_PENDSTSET) != 0;
+}
+
+void systick_masked_end(uint32_t wraps_counted)
+{
+    /* At most one tick stays pending however many were masked: drop it and add them all,
+     * plus the one already pending before the mask (the caller could not have counted it). */
+    SCB->ICSR = SCB_ICSR_PENDSTCLR;
+    tick_ms = tick_ms + wraps_counted + (wrap_pending_before_mask ? 1u : 0u);
+}
+
+void systick_delay_us(uint32_t us)
+{
+    uint32_t start = hal_micros();
+    while (hal_micros() - start < us) {
+    }
+}
