@@ -29,7 +29,7 @@ class Change:
     new: float | int
 
     def __str__(self) -> str:
-        return f"{self.name}: {_show(self.old)} -> {_show(self.new)}"
+        return f"{self.name}: {format_value(self.old)} -> {format_value(self.new)}"
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,7 @@ def same_value(current: float | int, wanted: float | int) -> bool:
     return _float32(current) == _float32(wanted)
 
 
-def _show(value: float | int | None) -> str:
+def format_value(value: float | int | None) -> str:
     if value is None:
         return "(missing)"
     if isinstance(value, int):

@@ -14,6 +14,10 @@ COMMAND_MODULES = [
     "tdcr.cli.kin",
     "tdcr.cli.robot",
     "tdcr.cli.sim",
+    "tdcr.cli.flash",
+    "tdcr.cli.scan",
+    "tdcr.cli.chain",
+    "tdcr.cli.param",
 ]
 
 
