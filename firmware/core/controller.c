@@ -167,6 +167,7 @@ controller_result_t controller_arm(controller_t *c, uint64_t now_us)
     hold_measured(c, now_us);
     c->last_setpoint_us = now_us;
     c->watchdog_holding = false;
+    c->streaming = false;
     c->state = CTRL_ARMED;
     events_post(EVENT_INFO, "armed");
     return CTRL_OK;
@@ -325,6 +326,7 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
     c->setpoint_seq[segment] = seq;
     c->setpoints_accepted++;
     c->last_setpoint_us = now_us;
+    c->streaming = true;
     if (c->watchdog_holding) {
         c->watchdog_holding = false;
         events_post(EVENT_NOTICE, "setpoints resumed");
@@ -337,7 +339,11 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
 static void run_armed(controller_t *c, uint64_t now_us, float dt_s)
 {
     uint64_t quiet = now_us - c->last_setpoint_us;
-    if (!c->watchdog_holding && quiet > c->settings.watchdog_timeout_us) {
+    /* Armed by one command and moved by the next (`tdcr arm`, then `tdcr move`): until the first
+     * setpoint the controller holds its position for ARM_IDLE_MS; once a stream has started,
+     * a gap of WDG_TIMEOUT_MS means the host is gone. */
+    uint32_t timeout_us = c->streaming ? c->settings.watchdog_timeout_us : c->settings.arm_idle_us;
+    if (!c->watchdog_holding && quiet > timeout_us) {
         /* Host silent: stop where the target is now and wait a little for it to return. */
         c->watchdog_holding = true;
         for (uint8_t s = 0; s < c->segment_count; s++) {
@@ -347,7 +353,7 @@ static void run_armed(controller_t *c, uint64_t now_us, float dt_s)
                     (unsigned long)(quiet / 1000));
     }
     if (c->watchdog_holding &&
-        quiet > (uint64_t)c->settings.watchdog_timeout_us + c->settings.watchdog_hold_us) {
+        quiet > (uint64_t)timeout_us + c->settings.watchdog_hold_us) {
         enter(c, CTRL_DISARMED);
         controller_raise(c, FAULT_WATCHDOG_EXPIRED, "disarmed");
         return;

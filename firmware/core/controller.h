@@ -54,6 +54,7 @@ typedef struct {
     bool config_valid;               /* false: FAULT_CONFIG_INVALID, outputs stay off      */
     uint32_t watchdog_timeout_us;    /* armed without a valid setpoint this long: hold     */
     uint32_t watchdog_hold_us;       /* ... then after this much longer: disarm + fault    */
+    uint32_t arm_idle_us;            /* armed, before the first setpoint: hold this long    */
     uint32_t lead_max_us;            /* setpoints further ahead than this are rejected     */
     uint32_t late_max_us;            /* setpoints older than this are rejected             */
     float speed_tolerance;           /* allowed ratio of commanded speed over speed_max    */
@@ -78,6 +79,7 @@ typedef struct {
     bool homed[MAX_ACTUATORS];
     uint64_t last_setpoint_us;             /* watchdog: latest valid setpoint (or arm time) */
     bool watchdog_holding;
+    bool streaming;                        /* a setpoint was accepted since arming           */
     homing_phase_t homing_phase;
     uint8_t homing_mask;                   /* actuators being homed                          */
     uint8_t homing_seek_done;              /* of those, the ones at their end stop           */

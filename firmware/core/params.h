@@ -23,6 +23,9 @@ enum {
 /* Identity parameters read this when the controller has not been assigned yet. */
 #define PARAM_UNASSIGNED 255
 
+/* CAN_NODE_ID of a controller the host has not given a CAN node id yet (docs/can.md). */
+#define PARAM_CAN_NODE_UNASSIGNED 0
+
 /*
  * The table. Per-actuator entries are ACTn_*, per-segment SEGn_*; the enum below gives each a
  * constant id P_<NAME>, and param_act()/param_seg() index the per-actuator/segment blocks.
@@ -48,11 +51,13 @@ enum {
     X(SYSID, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 1, 1, 255)        \
     X(CTRL_INDEX, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 255, 0, 255) \
     X(SEG_INDEX, PARAM_INT32, PARAM_FLAG_DISARMED | PARAM_FLAG_IDENTITY, 255, 0, 255) \
+    X(CAN_NODE_ID, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 0, 0, 125) \
     X(ACT_COUNT, PARAM_INT32, PARAM_FLAG_REBOOT, 3, 3, 6)                            \
     X(LOOP_RATE_HZ, PARAM_INT32, PARAM_FLAG_REBOOT, 1000, 100, 2000)                 \
     X(LOOP_OVR_US, PARAM_INT32, 0, 0, 0, 1000000)                                    \
     X(WDG_TIMEOUT_MS, PARAM_INT32, 0, 200, 20, 10000)                                \
     X(WDG_HOLD_MS, PARAM_INT32, 0, 500, 0, 60000)                                    \
+    X(ARM_IDLE_MS, PARAM_INT32, 0, 30000, 0, 600000)                                 \
     X(ENC_CPM, PARAM_FLOAT, PARAM_FLAG_DISARMED, 20.0f, 0.1f, 100000.0f)             \
     X(ENC_VEL_WIN_MS, PARAM_INT32, 0, 100, 5, 2000)                                  \
     X(ENC_STILL_MS, PARAM_INT32, 0, 250, 10, 10000)                                  \

@@ -17,6 +17,7 @@ void settings_from_params(controller_settings_t *s, actuator_config_t configs[],
     s->segment_base = (uint8_t)params_get_int(P_SEG_INDEX);
     s->watchdog_timeout_us = ms_to_us(P_WDG_TIMEOUT_MS);
     s->watchdog_hold_us = ms_to_us(P_WDG_HOLD_MS);
+    s->arm_idle_us = ms_to_us(P_ARM_IDLE_MS);
     s->lead_max_us = ms_to_us(P_SP_LEAD_MAX_MS);
     s->late_max_us = ms_to_us(P_SP_LATE_MAX_MS);
     s->speed_tolerance = params_get(P_SP_SPEED_TOL);

@@ -176,9 +176,25 @@ static void test_watchdog_holds_then_disarms_with_fault(void)
     TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
 }
 
+static void test_armed_without_setpoints_holds_for_the_idle_time_then_disarms(void)
+{
+    armed_at_75(3);
+    step(29000);                                   /* 29 s armed, no setpoint yet */
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);
+    TEST_ASSERT_FALSE(ctl.watchdog_holding);
+    TEST_ASSERT_FLOAT_WITHIN(0.05, 75.0, plant_mm[0]);  /* holding where it was armed */
+    step(1100);                                    /* past ARM_IDLE_MS (30 s) */
+    TEST_ASSERT_TRUE(ctl.watchdog_holding);
+    step(500);                                     /* + WDG_HOLD_MS */
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl.state);
+    TEST_ASSERT_BITS_HIGH(FAULT_WATCHDOG_EXPIRED, controller_fault_flags(&ctl));
+    TEST_ASSERT_FALSE(any_output());
+}
+
 static void test_watchdog_hold_ends_when_setpoints_resume(void)
 {
     armed_at_75(3);
+    send(0, now + 50000, 75.0f, 75.0f, 75.0f);
     step(300);
     TEST_ASSERT_TRUE(ctl.watchdog_holding);
     send(0, now + 50000, 75.5f, 75.0f, 75.0f);
@@ -404,6 +420,7 @@ int main(void)
     RUN_TEST(test_armed_follows_a_timed_ramp_within_the_speed_limit);
     RUN_TEST(test_watchdog_holds_then_disarms_with_fault);
     RUN_TEST(test_watchdog_hold_ends_when_setpoints_resume);
+    RUN_TEST(test_armed_without_setpoints_holds_for_the_idle_time_then_disarms);
     RUN_TEST(test_nan_setpoint_is_rejected_and_nothing_moves);
     RUN_TEST(test_infinite_velocity_and_out_of_range_lengths_are_rejected);
     RUN_TEST(test_setpoint_times_too_far_ahead_or_behind_are_rejected);

@@ -255,7 +255,11 @@ static void test_commands_are_acked_with_the_right_result(void)
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_TDCR_HOME, -1, TDCR_HOME_METHOD_CURRENT));
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
     run_ms(1000);
-    /* No setpoints: the watchdog holds, then disarms. */
+    /* Armed, waiting for a first setpoint: still armed within ARM_IDLE_MS ... */
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, app_instance()->controller.state);
+    set_param("ARM_IDLE_MS", 500);
+    run_ms(1000);
+    /* ... and without setpoints past it the watchdog holds, then disarms. */
     TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, app_instance()->controller.state);
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_DENIED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_TDCR_CLEAR_FAULTS, 0, 0));
