@@ -23,9 +23,9 @@ UNASSIGNED_COMPONENT = protocol.CONTROLLER_COMPONENT_LAST
 MSG_ID_HEARTBEAT = 0
 
 
-def flash_hint(segment: int | str = "N", sim: bool = False) -> str:
+def flash_hint(segment: int | str = "N", sim: bool = False, robot: str | None = None) -> str:
     """The command that gives a board its identity (the remedy in most messages here)."""
-    return f"`tdcr flash {'--env sim ' if sim else ''}--segment {segment}`"
+    return f"`tdcr flash {'--env sim ' if sim else ''}--segment {segment}{f' --robot {robot}' if robot else ''}`"
 
 
 @dataclass
@@ -201,13 +201,15 @@ class Inventory:
         return found
 
 
-def survey(connections: Sequence[str], timeout: float = 2.0, settle: float = 0.5) -> Inventory:
+def survey(connections: Sequence[str], timeout: float = 2.0, settle: float | None = None) -> Inventory:
     """Open every connection, ping everyone, identify each controller that answers.
 
-    Waits up to `timeout` s per connection for a first heartbeat, then `settle` s for others
-    on a shared bus. A connection where nobody answers is no error here (the listing shows it
+    Waits up to `timeout` s on each connection (all at once) for a first heartbeat, then `settle`
+    s (default a quarter of timeout, at most 0.3 s) for others on a shared bus. A connection where nobody answers is no error here (the listing shows it
     empty); one that cannot be opened is.
     """
+    if settle is None:
+        settle = min(0.3, timeout / 4)
     channels: list[Channel] = []
     controllers: list[FoundController] = []
     try:
@@ -220,24 +222,30 @@ def survey(connections: Sequence[str], timeout: float = 2.0, settle: float = 0.5
             listeners.append(listener)
         for channel in channels:
             announce(channel)  # every controller starts answering at once
-        for channel, listener in zip(channels, listeners):
-            heard = discover(channel, timeout=timeout, send_heartbeat=lambda c=channel: announce(c),
-                             settle=settle)
-            for system_id, component_id in heard:
+        # Every connection at once: a survey takes as long as the slowest link, not their sum.
+        heard: dict[int, list[tuple[int, int]]] = {}
+        threads = [threading.Thread(target=lambda i=i, c=channel: heard.__setitem__(
+                       i, discover(c, timeout=timeout, send_heartbeat=lambda: announce(c), settle=settle)),
+                       daemon=True)
+                   for i, channel in enumerate(channels)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        for i, (channel, listener) in enumerate(zip(channels, listeners)):
+            for system_id, component_id in heard.get(i, []):
                 found = FoundController(channel.connection, channel, system_id, component_id)
                 try:
                     found.segments = read_segment_infos(channel, system_id, component_id)
                 except LinkError as exc:
                     found.identity_error = str(exc)
                 _request_status(found)
+                key = (system_id, component_id)
+                with listener.lock:
+                    found.state = listener.state.get(key)
+                    found.faults = listener.faults.get(key)
+                    found.uids = set(listener.uids.get(key, set()))
                 controllers.append(found)
-            for found in controllers:
-                if found.channel is channel:
-                    key = (found.system_id, found.component_id)
-                    with listener.lock:
-                        found.state = listener.state.get(key)
-                        found.faults = listener.faults.get(key)
-                        found.uids = set(listener.uids.get(key, set()))
         return Inventory(channels, controllers)
     except BaseException:
         for channel in channels:

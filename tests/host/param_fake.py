@@ -12,7 +12,8 @@ import math
 import pathlib
 import re
 
-from fake_controller import MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, FakeController, FakeSegment
+from fake_controller import USER1, MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, FakeController, FakeSegment
+from tdcr import protocol
 
 PARAMS_H = pathlib.Path(__file__).resolve().parents[2] / "firmware" / "core" / "params.h"
 MAV_CMD_PREFLIGHT_STORAGE = 245
@@ -49,16 +50,20 @@ def firmware_param_table() -> list[tuple[str, int, float, float, float]]:
 class ParamTableController(FakeController):
     """FakeController whose parameters are the firmware's, validated like the firmware validates them."""
 
-    def __init__(self, index: int = 0, actuators: int = 3, seg_index: int = UNASSIGNED, board: str = "fake",
-                 **kwargs):
+    def __init__(self, index: int | None = 0, actuators: int = 3, seg_index: int = UNASSIGNED,
+                 board: str = "fake", **kwargs):
+        """index None: a factory-fresh hardware board (CTRL_INDEX 255, component 99, and a new
+        CTRL_INDEX takes effect at reboot); a number: fixed at boot, as the sim's --index."""
         self.table = {name: (kind, low, high) for name, kind, _d, low, high in firmware_param_table()}
-        super().__init__(index=index, segments=(0,), board=board, **kwargs)
+        self.fixed_index = index is not None
+        super().__init__(index=index if index is not None else 74, segments=(0,), board=board, **kwargs)
         self.params = {name: (default, kind) for name, kind, default, _l, _h in firmware_param_table()}
-        self.params["CTRL_INDEX"] = (float(index), INT32)  # boot override, as the sim does
+        self.params["CTRL_INDEX"] = (float(index if index is not None else UNASSIGNED), INT32)
         self.params["ACT_COUNT"] = (float(actuators), INT32)
         self.params["SEG_INDEX"] = (float(seg_index), INT32)
         self.saved_params = None
         self.reboots = 0
+        self._reboot_pending = False
         self.set_log: list[str] = []  # names of every PARAM_SET taken, in order
         self._follow_identity()
 
@@ -111,12 +116,21 @@ class ParamTableController(FakeController):
             self.saved_params = dict(self.params)
             return MAV_RESULT_ACCEPTED
         if msg.command == MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
-            self.reboots += 1
-            if self.saved_params is not None:
-                self.params = dict(self.saved_params)
-            self._follow_identity()
+            self._reboot_pending = True  # after the ACK has left, like the firmware
             return MAV_RESULT_ACCEPTED
         return super()._command(msg)
+
+    def _step(self) -> None:
+        if self._reboot_pending:
+            self._reboot_pending = False
+            self.reboots += 1
+            self.params = dict(self.saved_params) if self.saved_params is not None else self.params
+            if not self.fixed_index:
+                index = int(self.params["CTRL_INDEX"][0])
+                self.component = USER1 + (index if index != UNASSIGNED else 74)
+                self._mav = protocol.new_link(self.system_id, self.component)
+            self._follow_identity()
+        super()._step()
 
     def value(self, name: str) -> float:
         return self.params[name][0]

@@ -235,8 +235,7 @@ def run_verify(args: argparse.Namespace) -> int:
         for config in robot.controller_configs():
             segs = ", ".join(map(str, config.segments))
             name = f"controller {config.index} (segment{'s' if len(config.segments) > 1 else ''} {segs})"
-            remedy = inventory.flash_hint(config.segments[0], on_sim) + (
-                f" --robot {args.robot}" if args.robot else "")
+            remedy = inventory.flash_hint(config.segments[0], on_sim, args.robot)
             candidates = [c for c in found.controllers if c.index == config.index
                           or set(c.segment_numbers) & set(config.segments)]
             accounted.update(id(c) for c in candidates)
