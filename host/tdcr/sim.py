@@ -184,11 +184,14 @@ def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
 
 def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
           fresh: bool = False, first_port: int = FIRST_PORT, extra_args: tuple[str, ...] = (),
-          timeout_s: float = 10.0) -> SimState:
+          timeout_s: float = 10.0, assign: bool = True) -> SimState:
     """Start one sim controller per controller of the robot and wait until each answers.
 
     Flash files persist in the state folder, so identities and saved parameters survive a
     stop/start like a power cycle; fresh=True deletes them first (factory-fresh boards).
+    assign=True then gives each controller the identity and geometry of the robot file, as
+    `tdcr flash --env sim` would (a no-op when its flash already has them); assign=False leaves
+    fresh boards unassigned, for rehearsing the flashing of real ones.
     """
     if not time_scale > 0:
         raise SimError(f"--time-scale must be > 0, got {time_scale}")
@@ -224,7 +227,25 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
             stop()
             raise SimError(f"sim controller {c.index} did not answer on {c.connection} within "
                            f"{timeout_s:.0f} s; its log:\n{log_tail}")
+    if assign:
+        try:
+            for c, config in zip(controllers, configs):
+                _assign_identity(c, robot, config)
+        except BaseException:
+            stop()
+            raise
     return state
+
+
+def _assign_identity(controller: SimController, robot, config) -> None:
+    """Provision one sim controller from the robot file (segment index, geometry, cable mapping)."""
+    from tdcr import inventory, provision  # the link stack; the rest of the launcher needs none of it
+
+    with inventory.survey([controller.connection], timeout=5.0) as found:
+        if len(found.controllers) != 1:
+            raise SimError(f"sim controller {controller.index} on {controller.connection}: expected one "
+                           f"board to answer, {len(found.controllers)} did")
+        provision.provision(found.controllers[0].params(), robot, config)
 
 
 def _write_state(state: SimState) -> None:

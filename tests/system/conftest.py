@@ -33,11 +33,17 @@ def sim_dir(tmp_path, monkeypatch) -> pathlib.Path:
 
 @pytest.fixture
 def start_sim(sim_binary, sim_dir):
-    """start_sim(robot_name_or_path, time_scale=TIME_SCALE, **kw) -> SimState; stopped afterwards."""
+    """start_sim(robot_name_or_path, time_scale=TIME_SCALE, **kw) -> SimState; stopped afterwards.
+
+    Unlike `tdcr sim start`, controllers stay unassigned (like unboxed boards) unless the test
+    passes assign=True.
+    """
     started = []
 
-    def start(robot: str = "prototype", time_scale: float = TIME_SCALE, **kwargs) -> sim.SimState:
-        state = sim.start(robot_description.load_robot(robot), robot, time_scale=time_scale, **kwargs)
+    def start(robot: str = "prototype", time_scale: float = TIME_SCALE, assign: bool = False,
+              **kwargs) -> sim.SimState:
+        state = sim.start(robot_description.load_robot(robot), robot, time_scale=time_scale,
+                          assign=assign, **kwargs)
         started.append(state)
         return state
 

@@ -16,17 +16,9 @@ from tdcr.link import RobotLink
 from helpers import STATE, cable_lengths, connect, fresh_cable_state, home_and_arm, wait_for, wait_state
 
 
-def assign_segment_indices(state) -> None:
-    """Give each factory-fresh sim controller its segment index (what `tdcr flash` does)."""
-    with RobotLink.connect(state.connections, timeout=5.0, check_dialects=True) as link:
-        for controller, sim_controller in zip(link.controllers, state.controllers):
-            controller.params.set("SEG_INDEX", sim_controller.segments[0])
-
-
 @pytest.fixture
 def armed_prototype(start_sim):
-    state = start_sim("prototype", fresh=True)
-    assign_segment_indices(state)
+    state = start_sim("prototype", fresh=True, assign=True)
     link = connect(state)
     home_and_arm(link)
     yield state, link
@@ -38,8 +30,7 @@ def controller_now_us(link: RobotLink, lead_s: float = 0.0) -> int:
 
 
 def test_arming_is_refused_until_homed(start_sim):
-    state = start_sim("prototype", fresh=True)
-    assign_segment_indices(state)
+    state = start_sim("prototype", fresh=True, assign=True)
     with connect(state) as link:
         wait_state(link, "DISARMED")
         assert link.fault_flags(link.controllers[0]) & protocol.TDCR_FAULT_NOT_HOMED

@@ -19,6 +19,9 @@ def register(subparsers) -> None:
     start.add_argument("--seed", type=int, default=1, help="seed of the plant's noise")
     start.add_argument("--fresh", action="store_true",
                        help="erase the controllers' flash first (factory-fresh boards)")
+    start.add_argument("--unassigned", action="store_true",
+                       help="leave factory-fresh controllers unassigned (to rehearse `tdcr flash`); "
+                            "by default each gets the identity of the robot file")
     start.add_argument("--port", type=int, default=sim.FIRST_PORT,
                        help=f"first UDP port (default {sim.FIRST_PORT})")
     start.add_argument("--noise", type=float, default=0.0, help="encoder count jitter, counts p-p")
@@ -36,7 +39,8 @@ def run_start(args: argparse.Namespace) -> int:
     robot = robot_description.load_robot(args.robot)
     extra = ("--noise", repr(args.noise), "--backlash", repr(args.backlash))
     state = sim.start(robot, args.robot or robot.name, time_scale=args.time_scale,
-                      seed=args.seed, fresh=args.fresh, first_port=args.port, extra_args=extra)
+                      seed=args.seed, fresh=args.fresh, first_port=args.port, extra_args=extra,
+                      assign=not args.unassigned)
     print(f"sim running for robot {state.robot} at time scale {state.time_scale:g}:")
     for c in state.controllers:
         segs = ",".join(str(s) for s in c.segments)
