@@ -33,12 +33,13 @@ static void plant_catch_up(void)
 void actuators_init(const clock_tree_t *clocks)
 {
     motor_init(clocks);
-    quadrature_init();
 #if BOARD_SIMULATED_PLANT
     plant_config_t config = plant_default_config();
     config.start_mm = PLANT_START_MM;
     plant_init(&plant, &config, 1);
     plant_time_us = hal_micros();
+#else
+    quadrature_init();
 #endif
 }
 

@@ -10,8 +10,11 @@
  *    SysTick run at a fixed 168 MHz, so the clock code trusts the configured frequency;
  *  - the USART raises RXNE interrupts but never TXE ones, so transmit is drained from the main loop;
  *  - TIM2-5 are plain up-counters, TIM1/TIM8 are stubs: encoder counts come from the plant model
+ *    (the hardware encoder timers are left unconfigured)
  *    (firmware/ports/sim/plant.c) linked into the image, driven by the commanded duties;
  *  - flash is read-only: parameter pages live in RAM that survives a reset (not a power cycle);
+ *  - SysTick interrupts come from a host timer, late or merged when the host is busy, so
+ *    microseconds are read from TIM5, which QEMU computes from its clock (1 GHz timer clock);
  *  - the IWDG is a stub: a SysTick-driven stand-in with the same timeout resets a hung loop;
  *  - the unique-id area at 0x1FFF7A10 is unmapped (reading it faults): the id is synthetic.
  */
@@ -28,6 +31,7 @@
 #define BOARD_CLOCK_FIXED_BY_EMULATOR 1
 #define BOARD_SERIAL_TX_POLLED 1
 #define BOARD_SIMULATED_PLANT 1
+#define BOARD_MICROS_FROM_TIM5 1
 #define BOARD_FLASH_IN_RAM 1
 #define BOARD_WATCHDOG_EMULATED 1
 #define BOARD_UID_SYNTHETIC 1
@@ -38,6 +42,7 @@
 #define BOARD_CLOCK_FIXED_BY_EMULATOR 0
 #define BOARD_SERIAL_TX_POLLED 0
 #define BOARD_SIMULATED_PLANT 0
+#define BOARD_MICROS_FROM_TIM5 0
 #define BOARD_FLASH_IN_RAM 0
 #define BOARD_WATCHDOG_EMULATED 0
 #define BOARD_UID_SYNTHETIC 0

@@ -8,6 +8,8 @@
 #include "ports/stm32f4/watchdog.h"
 
 static volatile uint32_t tick_ms;
+
+void systick_micros_source_init(void);
 static uint32_t cycles_per_us;
 static uint32_t reload;          /* SysTick LOAD: cycles per millisecond - 1 */
 
@@ -20,6 +22,7 @@ void systick_init(uint32_t sysclk_hz)
     SYSTICK->VAL = 0;
     SCB->SHP[SCB_SHP_SYSTICK] = (uint8_t)(IRQ_PRIORITY_SYSTICK << 4);
     SYSTICK->CTRL = SYSTICK_CTRL_CLKSOURCE_CPU | SYSTICK_CTRL_TICKINT | SYSTICK_CTRL_ENABLE;
+    systick_micros_source_init();
 }
 
 void SysTick_Handler(void)
@@ -31,6 +34,36 @@ void SysTick_Handler(void)
 uint32_t systick_millis(void)
 {
     return tick_ms;
+}
+
+#if BOARD_MICROS_FROM_TIM5
+
+/* QEMU raises the SysTick interrupt from a host timer that can fire hundreds of microseconds
+ * late, or merge ticks when the host is busy (measured: the millisecond count falls 1-3 % behind
+ * and VAL wraps before the tick shows), so SysTick cannot give monotonic microseconds there.
+ * Its TIM2-5 are computed from the emulator's clock instead (1 GHz timer clock): the QEMU board,
+ * which needs no hardware encoder counters, runs TIM5 (32-bit) at 1 MHz as its clock. */
+#define QEMU_TIMER_CLOCK_HZ 1000000000u
+
+void systick_micros_source_init(void)
+{
+    RCC->APB1ENR |= RCC_APB1ENR_TIM5;
+    TIM5->CR1 = 0;
+    TIM5->PSC = QEMU_TIMER_CLOCK_HZ / 1000000u - 1u;
+    TIM5->ARR = 0xFFFFFFFFu;
+    TIM5->EGR = TIM_EGR_UG;
+    TIM5->CR1 = TIM_CR1_CEN;
+}
+
+uint32_t hal_micros(void)
+{
+    return TIM5->CNT;
+}
+
+#else
+
+void systick_micros_source_init(void)
+{
 }
 
 uint32_t hal_micros(void)
@@ -49,6 +82,8 @@ uint32_t hal_micros(void)
     }
     return ms * 1000u + (reload - down) / cycles_per_us;
 }
+
+#endif
 
 static bool wrap_pending_before_mask;
 
