@@ -1,0 +1,83 @@
+"""Fixtures of the QEMU tests: the stm32f4 firmware image built for netduinoplus2, booted in qemu-system-arm."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+ENV = "qemu"
+IMAGE = REPO / ".pio" / "build" / ENV / "firmware.elf"
+BOOT_TIMEOUT_S = 10.0
+
+
+@pytest.fixture(scope="session")
+def qemu_image() -> pathlib.Path:
+    """The QEMU env's firmware.elf, (re)built once per session through the project's PlatformIO setup."""
+    if shutil.which("qemu-system-arm") is None:
+        pytest.fail("qemu-system-arm is not installed: apt-get install -y qemu-system-arm")
+    env = dict(os.environ)
+    pio = pathlib.Path(sys.executable).with_name("pio")
+    if env.get("PIO_ONLINE") != "1":
+        env.setdefault("PLATFORMIO_CORE_DIR", str(REPO / ".pio-core"))
+        subprocess.run([sys.executable, str(REPO / "tools" / "pio_offline.py")], check=True, env=env)
+    build = subprocess.run([str(pio), "run", "-s", "-d", str(REPO), "-e", ENV], env=env,
+                           capture_output=True, text=True)
+    assert build.returncode == 0, f"`pio run -e {ENV}` failed:\n{build.stdout}{build.stderr}"
+    assert IMAGE.is_file()
+    return IMAGE
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Qemu:
+    """One emulated board: its USART1 is a TCP server on 127.0.0.1 that pymavlink connects to."""
+
+    def __init__(self, image: pathlib.Path):
+        self.port = free_port()
+        self.connection = f"tcp:127.0.0.1:{self.port}"
+        self.process = subprocess.Popen(
+            ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+             "-serial", f"tcp:127.0.0.1:{self.port},server,nowait", "-kernel", str(image)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self._wait_listening()
+
+    def _wait_listening(self) -> None:
+        deadline = time.monotonic() + BOOT_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"qemu-system-arm exited with {self.process.returncode}: "
+                                   f"{self.process.stdout.read()}")
+            try:
+                socket.create_connection(("127.0.0.1", self.port), timeout=0.2).close()
+                return
+            except OSError:
+                time.sleep(0.05)
+        raise RuntimeError(f"qemu-system-arm did not open 127.0.0.1:{self.port}")
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+@pytest.fixture
+def qemu(qemu_image):
+    board = Qemu(qemu_image)
+    yield board
+    board.stop()

@@ -1,0 +1,134 @@
+"""The STM32F4 firmware image in QEMU (netduinoplus2) driven by the unchanged host tool over its USART.
+
+The image is the stm32f4 port built for the emulator (env `qemu`): the same drivers as the
+Nucleo release image, with the sim port's actuator model inside it because QEMU has no encoder
+timers, parameter pages in reset-surviving RAM because QEMU's flash is read-only, and a SysTick
+stand-in for the IWDG, which QEMU does not emulate (docs/hardware.md).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+
+from tdcr import protocol, provision
+from tdcr.cli import main
+from tdcr.cli.flash import provision_board
+from tdcr.kinematics import Arc
+from tdcr.link import RobotLink
+from tdcr.motion import KinematicModel
+from tdcr.robot import load_robot
+
+TEST_HANG_MAGIC = 4711  # firmware/core/link.c: the test command's safety argument
+
+
+def tdcr(qemu, capsys, command: str, *argv) -> tuple[int, str, str]:
+    """Run `tdcr COMMAND --connect <the board> ARGV...` in-process; COMMAND may be "param get"."""
+    code = main([*command.split(), "--connect", qemu.connection, *argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def wait_for(predicate, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def status_of(link: RobotLink):
+    controller = link.controllers[0]
+    return wait_for(lambda: link.telemetry.statuses.get(controller.component_id), 5.0, "controller status")
+
+
+def provision_as_segment_0(qemu) -> None:
+    robot = load_robot("prototype")
+    # What `tdcr flash --segment 0` does once the image is on the board: identity and geometry
+    # set, read back and saved, then a reboot (MAV_CMD 246) so the controller index takes effect.
+    report = provision_board(qemu.connection, robot, robot.controller_of(0), timeout=10.0, allow_reboot=True)
+    assert report.saved and "CTRL_INDEX" in report.reboot_needed
+
+
+def test_scan_and_parameters_of_a_fresh_board(qemu, capsys):
+    code, out, _ = tdcr(qemu, capsys, "scan", "--timeout", "5")
+    assert "qemu-f405" in out and "unassigned" in out, out
+    assert "1 controller(s) on 1 connection(s)" in out
+
+    code, out, err = tdcr(qemu, capsys, "param get", "ACT_COUNT", "LOOP_RATE_HZ", "LOOP_OVR_US")
+    assert code == 0, err
+    values = dict(line.split() for line in out.strip().splitlines())
+    assert values == {"ACT_COUNT": "3", "LOOP_RATE_HZ": "1000", "LOOP_OVR_US": "50000"}
+
+    code, out, err = tdcr(qemu, capsys, "param list")
+    assert code == 0, err
+    listed = {line.split()[0] for line in out.strip().splitlines()}
+    wanted = set(provision.controller_parameters(load_robot("prototype"), 0))
+    assert wanted <= listed, f"missing: {wanted - listed}"
+
+
+def test_clock_runs_at_wall_time_and_never_steps_back(qemu):
+    with RobotLink.connect([qemu.connection], timeout=5.0) as link:
+        first = status_of(link)
+        t0 = time.monotonic()
+        samples = [first.time_usec]
+        while time.monotonic() - t0 < 3.0:
+            time.sleep(0.25)
+            samples.append(link.telemetry.statuses[link.controllers[0].component_id].time_usec)
+        elapsed_host = time.monotonic() - t0
+    assert all(b >= a for a, b in zip(samples, samples[1:])), samples
+    elapsed_board = (samples[-1] - samples[0]) / 1e6
+    assert abs(elapsed_board - elapsed_host) < 1.5, (elapsed_board, elapsed_host)  # 1 Hz status
+
+
+def test_provision_reboot_home_arm_and_move(qemu, capsys):
+    provision_as_segment_0(qemu)
+    with RobotLink.connect([qemu.connection], timeout=5.0) as link:
+        controller = link.controllers[0]
+        assert controller.index == 0 and controller.segments[0].segment == 0
+        # The reboot was a software reset; the saved parameters survived it.
+        assert status_of(link).reset_cause == protocol.TDCR_RESET_CAUSE_SOFTWARE
+
+    code, out, err = tdcr(qemu, capsys, "home", "--method", "end-stop", "--timeout", "10")
+    assert code == 0, err
+    code, out, err = tdcr(qemu, capsys, "status", "--json")
+    assert code == 0, err
+    before = json.loads(out)["controllers"][0]
+    assert before["faults"] == [], before
+    lengths_before = before["segments"]["0"]["length"]
+
+    model = KinematicModel(load_robot("prototype"))
+    target = model.tip_from_cables(model.cables_from_arcs([Arc(0.22, 2.0, 0.5)]))
+    code, out, err = tdcr(qemu, capsys, "move", "--robot", "prototype", "--arm",
+                          "--position", ",".join(f"{v:.6f}" for v in target))
+    assert code == 0, err + out
+    error_mm = float(re.search(r"([0-9.]+) mm from the target", out).group(1))
+    assert error_mm < 1.0, out
+
+    code, out, err = tdcr(qemu, capsys, "status", "--json")
+    after = json.loads(out)["controllers"][0]
+    lengths_after = after["segments"]["0"]["length"]
+    assert after["faults"] == [], after
+    moved_mm = max(abs(a - b) for a, b in zip(lengths_after, lengths_before)) * 1000
+    assert moved_mm > 5.0, (lengths_before, lengths_after)
+
+
+def test_hung_loop_is_reset_by_the_watchdog_stand_in(qemu):
+    with RobotLink.connect([qemu.connection], timeout=5.0) as link:
+        controller = link.controllers[0]
+        assert status_of(link).reset_cause == protocol.TDCR_RESET_CAUSE_POWER_ON
+        booted_at = link.telemetry.statuses[controller.component_id].time_usec
+        controller.commands.send(protocol.MAV_CMD_TDCR_TEST_HANG, [TEST_HANG_MAGIC])
+        hung_at = time.monotonic()
+
+        def rebooted():
+            status = link.telemetry.statuses.get(controller.component_id)
+            return status if status.reset_cause == protocol.TDCR_RESET_CAUSE_HW_WATCHDOG else None
+
+        status = wait_for(rebooted, 5.0, "a watchdog reset after the hang")
+        assert time.monotonic() - hung_at < 3.0
+        assert status.time_usec < booted_at + 1_000_000 * (time.monotonic() - hung_at)  # clock restarted
+        assert status.fault_flags & protocol.TDCR_FAULT_HW_WATCHDOG_RESET
