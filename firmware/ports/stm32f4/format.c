@@ -131,6 +131,17 @@ static uint32_t pow10_u32(int k)
     return p;
 }
 
+/* Nearest integer, ties to even: what the C library does for exactly representable halves. */
+static uint32_t round_half_even(float x)
+{
+    uint32_t whole = (uint32_t)x;
+    float rest = x - (float)whole;
+    if (rest > 0.5f || (rest == 0.5f && (whole & 1u))) {
+        whole++;
+    }
+    return whole;
+}
+
 /* v > 0 finite: digits = round(v / 10^(e - (sig - 1))) with 10^(sig-1) <= digits < 10^sig. */
 static void decimal_digits(float v, int sig, uint32_t *digits, int *exponent)
 {
@@ -153,7 +164,7 @@ static void decimal_digits(float v, int sig, uint32_t *digits, int *exponent)
         e--;
     }
     float scaled = x * (float)pow10_u32(sig - 1);
-    uint32_t d = (uint32_t)(scaled + 0.5f);
+    uint32_t d = round_half_even(scaled);
     if (d >= pow10_u32(sig)) {   /* rounding carried into a new digit: 9.9999996 -> 10.00000 */
         d /= 10u;
         e++;
@@ -162,20 +173,20 @@ static void decimal_digits(float v, int sig, uint32_t *digits, int *exponent)
     *exponent = e;
 }
 
-static void put_float(out_t *o, const spec_t *s, double arg, char conversion)
+static void put_float(out_t *o, const spec_t *s, double arg, char conversion, bool upper)
 {
     float v = (float)arg;
     bool negative = v < 0.0f || (v == 0.0f && 1.0f / v < 0.0f);
     const char *sign = negative ? "-" : (s->plus ? "+" : (s->space ? " " : ""));
     if (v != v) {
-        put_field(o, s, sign, "nan", 3, false);
+        put_field(o, s, sign, upper ? "NAN" : "nan", 3, false);
         return;
     }
     if (negative) {
         v = -v;
     }
     if (v > 3.4028235e38f) {
-        put_field(o, s, sign, "inf", 3, false);
+        put_field(o, s, sign, upper ? "INF" : "inf", 3, false);
         return;
     }
     int precision = s->precision < 0 ? 6 : (s->precision > 8 ? 8 : s->precision);
@@ -209,7 +220,7 @@ static void put_float(out_t *o, const spec_t *s, double arg, char conversion)
             uint32_t scale = pow10_u32(precision);
             float whole_f = (float)(uint32_t)v;
             uint32_t whole = (uint32_t)whole_f;
-            uint32_t frac = (uint32_t)((v - whole_f) * (float)scale + 0.5f);
+            uint32_t frac = round_half_even((v - whole_f) * (float)scale);
             if (frac >= scale) {
                 frac -= scale;
                 whole++;
@@ -254,7 +265,7 @@ static void put_float(out_t *o, const spec_t *s, double arg, char conversion)
                 body[n++] = dd[i];
             }
         }
-        body[n++] = 'e';
+        body[n++] = upper ? 'E' : 'e';
         body[n++] = e < 0 ? '-' : '+';
         int ae = e < 0 ? -e : e;
         if (ae < 10) {
@@ -414,7 +425,7 @@ int port_vsnprintf(char *buf, size_t size, const char *fmt, va_list args)
         case 'E':
         case 'g':
         case 'G':
-            put_float(&o, &s, va_arg(args, double), (char)(c | 0x20));
+            put_float(&o, &s, va_arg(args, double), (char)(c | 0x20), c < 'a');
             break;
         case '%':
             put(&o, '%');
