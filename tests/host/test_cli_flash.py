@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import re
+import shlex
 import stat
 import sys
 
@@ -12,7 +14,7 @@ import pytest
 
 from param_fake import ParamTableController
 from tdcr.cli import flash, main
-from tdcr.robot import builtin_robot_text
+from tdcr.robot import builtin_robot_text, load_robot
 
 PLATFORMIO_INI = """
 [platformio]
@@ -186,3 +188,30 @@ def test_a_board_that_does_not_answer(capsys, project, monkeypatch):
     code = main(["flash", "--segment", "0", "--env", "nucleo_f446re", "--project-dir", str(folder),
                  "--connect", "udpout:127.0.0.1:9", "--timeout", "0.3"])
     assert code == 3 and "no heartbeat on udpout:127.0.0.1:9" in capsys.readouterr().err
+
+
+def test_quickstart_hardware_commands(capsys, project, monkeypatch, tmp_path):
+    """The `sh hardware` lines of docs/quickstart.md, in order, against fake boards behind the ports it names."""
+    _, bin_dir, log = project
+    _stand_in(bin_dir, "pio", log)
+    monkeypatch.setenv("PIO_ONLINE", "1")
+    monkeypatch.chdir(tmp_path)
+    text = (flash.REPO / "docs" / "quickstart.md").read_text()
+    lines = [line.partition("#")[0].strip() for block in re.findall(r"^```sh hardware\n(.*?)^```", text, re.S | re.M)
+             for line in block.splitlines()]
+    commands = [shlex.split(line) for line in lines if line]
+    assert len(commands) == 4 and all(argv[0] == "tdcr" for argv in commands)
+    assert main(["chain", "init", "mine.toml"]) == 0  # from the SITL part of the walkthrough
+    with ParamTableController(index=None) as first, ParamTableController(index=None) as second:
+        ports = {"/dev/ttyACM0,115200": first.connection, "/dev/ttyACM1,115200": second.connection}
+        for argv in commands:
+            argv = [ports.get(arg, arg) for arg in argv[1:]]
+            code = main(argv)
+            out = capsys.readouterr().out
+            assert code == 0, f"tdcr {shlex.join(argv)}:\n{out}"
+        assert first.component == 25 and first.value("SEG_INDEX") == 0  # flashed, provisioned, rebooted
+        assert second.set_log == []  # only dry-run so far for the second board
+    robot = load_robot("mine.toml")
+    assert robot.controller_of(1).connection == second.connection
+    uploads = [call["argv"][1:] for call in _calls(log)]
+    assert uploads == [["run", "-d", str(flash.REPO), "-e", "nucleo_f446re", "-t", "upload"]]
