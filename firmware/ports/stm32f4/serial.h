@@ -6,10 +6,12 @@
 
 #include "ports/stm32f4/clock.h"
 
-/* Ring sizes (powers of two). 115200 baud moves 11.5 bytes per 1 ms control tick, so receive
- * holds ~44 ms of traffic; transmit holds ~89 ms, several telemetry periods. */
-#define SERIAL_RX_RING_BYTES 512u
-#define SERIAL_TX_RING_BYTES 1024u
+/* Ring sizes (powers of two). 115200 baud moves 11.5 bytes per millisecond, and the main loop
+ * services both rings every iteration (at least every 1 ms control tick), so 256 bytes hold
+ * ~22 ms of traffic each way. Transmit needs no more: the core keeps its own 2 KiB queue of
+ * frames (core/link.h) and hands over what fits. */
+#define SERIAL_RX_RING_BYTES 256u
+#define SERIAL_TX_RING_BYTES 256u
 
 void serial_init(const clock_tree_t *clocks);
 
