@@ -10,7 +10,6 @@ import subprocess
 import sys
 import time
 
-import pytest
 
 from conftest import REPO, TIME_SCALE
 from tdcr import sim
