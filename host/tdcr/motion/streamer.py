@@ -114,6 +114,7 @@ class Streamer:
         self.clock_refresh_hz = clock_refresh_hz
         self.stop_event = threading.Event()  # set from another thread to stop (like Ctrl-C)
         self._stamps: dict[int, int] = {}  # component -> controller time of its last setpoint, us
+        self._robot_step_us = 0.0  # robot-clock spacing of the setpoints of the current stream
         self.controllers = []
         for segment in range(len(slices)):
             controller = link.controller_of(segment)
@@ -141,6 +142,11 @@ class Streamer:
                 faults = ", ".join(protocol.fault_names(flags)) or "no fault flag"
                 problems.append(f"{controller.name} is {state_name(state)} ({faults})")
         return "; ".join(problems)
+
+    def _fault_unexplained(self) -> bool:
+        """Some controller left ARMED but has not reported why yet."""
+        return any(self.link.state(c) != ARMED and not self.link.fault_flags(c) & ~FAULT_NOT_HOMED
+                   for c in self.controllers)
 
     def check_ready(self, wait: float = 0.5) -> None:
         """Raise MotionError unless every controller is ARMED without faults (waiting up to `wait` s
@@ -188,7 +194,7 @@ class Streamer:
             text += "; stopping also failed: " + "; ".join(problems)
         return text
 
-    def _stamp(self, controller, host_due: float, host_period: float, first: bool) -> int:
+    def _stamp(self, controller, host_due: float, first: bool) -> int:
         """The controller time of a tick: the clock map's, but slewed by at most SLEW of a period per
         tick, so a refit of the map (new TIMESYNC samples) bends the spacing of the setpoints by a
         few percent instead of making one step faster than planned."""
@@ -197,14 +203,17 @@ class Streamer:
         if first or previous is None:
             stamp = ideal
         else:
-            step = controller.clock.map.rate * host_period * 1e6
+            # The planned spacing on the robot's clock, fixed for the stream: the samples were
+            # taken this far apart, so stamping them closer (a refit that lowers the rate
+            # estimate) would command more than the planned speed.
+            step = self._robot_step_us
             stamp = previous + int(round(min(max(ideal - previous, step * (1 - SLEW)), step * (1 + SLEW))))
         self._stamps[controller.component_id] = stamp
         return stamp
 
-    def _send_tick(self, lengths: np.ndarray, velocity: np.ndarray, host_due: float, host_period: float,
+    def _send_tick(self, lengths: np.ndarray, velocity: np.ndarray, host_due: float,
                    first: bool) -> None:
-        stamps = {c.component_id: self._stamp(c, host_due, host_period, first) for c in self.controllers}
+        stamps = {c.component_id: self._stamp(c, host_due, first) for c in self.controllers}
         for segment, part in enumerate(self.slices):
             controller = self.link.controller_of(segment)
             self.link.send_setpoint(segment, stamps[controller.component_id], lengths[part], velocity[part],
@@ -220,13 +229,17 @@ class Streamer:
                                 lost=tuple(c.component_id for c in lost))
         problem = self._fault()
         if problem:
-            raise MotionError(f"motion stopped: {problem}")
+            # A heartbeat may report FAULT before the status message with the flags arrives:
+            # wait a moment for them, so the error names the fault and not just the state.
+            self.link.telemetry.wait(lambda _: not self._fault_unexplained(), 0.3)
+            raise MotionError(f"motion stopped: {self._fault() or problem}")
 
     def _stream(self, feed: Feed, on_progress, started: float) -> StreamResult:
         scale = self.time_scale()
         period = max(1.0 / (self.rate_hz * scale), 1.0 / MAX_HOST_RATE_HZ)  # host s between ticks
         lead = max(self.lead_time / scale, MIN_HOST_LEAD_S)  # host s
         self.host_period, self.host_lead = period, lead
+        self._robot_step_us = period * scale * 1e6
         host_start = time.monotonic() + lead
         next_refresh = time.monotonic()
         late = 0
@@ -242,7 +255,7 @@ class Streamer:
             self._check()
             robot_time = k * period * scale
             lengths, velocity = feed.sample(robot_time)
-            self._send_tick(lengths, velocity, host_due, period, first=(k == 0))
+            self._send_tick(lengths, velocity, host_due, first=(k == 0))
             if time.monotonic() >= next_refresh:
                 # Keep the clock fits fresh while streaming: crystals drift, fits get better.
                 for controller in self.controllers:
