@@ -1,4 +1,5 @@
-"""SITL launcher: runs one sim firmware process per controller and remembers them in a state file."""
+"""SITL launcher: runs one sim firmware process per controller (on UDP, or on a simulated CAN bus)
+and remembers them in a state file."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import re
 import signal
 import socket
 import subprocess
@@ -18,6 +20,9 @@ REPO = pathlib.Path(__file__).resolve().parents[2]
 SIM_ENV = "sim"
 FIRST_PORT = 14561  # one UDP port per controller, counting up; ports in use are skipped
 MAV_COMP_ID_USER1 = 25
+CAN_CHANNEL = "vcan0"  # the bus simulator serves any channel name; this one reads like Linux's
+CAN_BITRATE = 1_000_000
+SIM_UID_PREFIX = b"TDCRSIM\0"  # hal_unique_id() of the sim port: this + the controller index
 
 
 class SimError(TdcrError):
@@ -35,11 +40,37 @@ class SimController:
     pid: int
     flash: str
     log: str
+    bus: str = "udp"  # "udp": its own UDP port; "can": on the simulated bus at `port`
+    node: int = 0     # CAN node id, 0 while unassigned (CAN_NODE_ID)
+
+    @property
+    def uid(self) -> bytes:
+        return sim_uid(self.index)
 
     @property
     def connection(self) -> str:
-        """The pymavlink connection string a client uses (it must send first, e.g. a heartbeat)."""
+        """The connection string a client uses ("" for a CAN controller without a node id yet).
+
+        UDP: the client must send first (e.g. a heartbeat), the sim answers whoever talks to it.
+        """
+        if self.bus == "can":
+            return can_connection(self.port, self.node) if self.node else ""
         return f"udpout:127.0.0.1:{self.port}"
+
+
+@dataclasses.dataclass(frozen=True)
+class SimBus:
+    """The bus simulator process of a CAN sim (tdcr.can.busim)."""
+
+    port: int
+    pid: int
+    log: str
+    channel: str = CAN_CHANNEL
+
+    @property
+    def connection(self) -> str:
+        """Every node on the bus (node=all): what node-id assignment uses."""
+        return f"can:socketcand:127.0.0.1:{self.port}:{self.channel}:node=all"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,10 +78,21 @@ class SimState:
     robot: str
     time_scale: float
     controllers: tuple[SimController, ...]
+    bus: SimBus | None = None  # the CAN bus simulator, None on UDP
 
     @property
     def connections(self) -> list[str]:
-        return [c.connection for c in self.controllers]
+        """Connection strings of the controllers that can be reached (on CAN: those with a node id)."""
+        return [c.connection for c in self.controllers if c.connection]
+
+
+def sim_uid(index: int) -> bytes:
+    """The 96-bit unique id the sim firmware reports for controller `index` (hal_sim.c)."""
+    return SIM_UID_PREFIX + index.to_bytes(4, "little")
+
+
+def can_connection(port: int, node: int, channel: str = CAN_CHANNEL) -> str:
+    return f"can:socketcand:127.0.0.1:{port}:{channel}:node={node}"
 
 
 def state_dir() -> pathlib.Path:
@@ -103,7 +145,8 @@ def read_state() -> SimState | None:
         controllers = tuple(
             SimController(**{**c, "segments": tuple(c["segments"])}) for c in data["controllers"]
         )
-        return SimState(data["robot"], float(data["time_scale"]), controllers)
+        bus = SimBus(**data["bus"]) if data.get("bus") else None
+        return SimState(data["robot"], float(data["time_scale"]), controllers, bus)
     except (ValueError, KeyError, TypeError) as exc:
         raise SimError(f"{path} is not a sim state file ({exc}); delete it and start again")
 
@@ -184,8 +227,14 @@ def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
 
 def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
           fresh: bool = False, first_port: int = FIRST_PORT, extra_args: tuple[str, ...] = (),
-          timeout_s: float = 10.0, assign: bool = True) -> SimState:
+          timeout_s: float = 10.0, assign: bool = True, bus: str = "udp",
+          can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0) -> SimState:
     """Start one sim controller per controller of the robot and wait until each answers.
+
+    bus="udp": each controller on its own UDP port. bus="can": a bus simulator (tdcr.can.busim,
+    at CAN_BITRATE x time_scale, so the bus load is what the real bus would carry) with every
+    controller on it, waiting until each announces its unique id; can_drop_rate and
+    can_corrupt_rate inject faults per received frame (seeded with `seed`).
 
     Flash files persist in the state folder, so identities and saved parameters survive a
     stop/start like a power cycle; fresh=True deletes them first (factory-fresh boards).
@@ -195,16 +244,25 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
     """
     if not time_scale > 0:
         raise SimError(f"--time-scale must be > 0, got {time_scale}")
+    if bus not in ("udp", "can"):
+        raise SimError(f"--bus must be udp or can, got {bus}")
     existing = read_state()
-    if existing is not None and any(_alive(c.pid) for c in existing.controllers):
+    if existing is not None and (any(_alive(c.pid) for c in existing.controllers)
+                                 or (existing.bus is not None and _alive(existing.bus.pid))):
         raise SimError("a sim is already running (see `tdcr sim status`); stop it with `tdcr sim stop`")
     binary = build_sim_binary()
     if not binary.is_file():
         raise SimError(f"sim firmware {binary} is missing; build it with `make sim`")
     folder = state_dir()
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SimError(f"cannot use {folder} for the sim's state and flash files ({exc.strerror}); "
+                       f"set TDCR_SIM_DIR to a writable folder") from None
     configs = robot.controller_configs()
-    ports = _free_ports(len(configs), first_port)
+    sim_bus = (_start_bus(folder, time_scale, seed, can_drop_rate, can_corrupt_rate)
+               if bus == "can" else None)
+    ports = [sim_bus.port] * len(configs) if sim_bus else _free_ports(len(configs), first_port)
     controllers = []
     for config, port in zip(configs, ports):
         index, actuators, segments = config.index, config.actuators, tuple(config.segments)
@@ -212,16 +270,19 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
         if fresh and flash.exists():
             flash.unlink()
         log = folder / f"controller{index}.log"
+        link = ["--can", f"127.0.0.1:{port}:{sim_bus.channel}"] if sim_bus else ["--port", str(port)]
         args = [str(binary), "--index", str(index), "--actuators", str(actuators),
-                "--port", str(port), "--time-scale", repr(time_scale), "--seed", str(seed + index),
+                *link, "--time-scale", repr(time_scale), "--seed", str(seed + index),
                 "--flash", str(flash), *extra_args]
         with open(log, "wb") as log_file:
             proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True)
-        controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log)))
-    state = SimState(robot_label, time_scale, tuple(controllers))
+        controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log), bus))
+    state = SimState(robot_label, time_scale, tuple(controllers), sim_bus)
     _write_state(state)
-    for c in controllers:
+    if sim_bus is not None:
+        state = _wait_on_bus(state, timeout_s)
+    for c in controllers if sim_bus is None else ():
         if not wait_for_heartbeat(c.connection, timeout_s):
             log_tail = pathlib.Path(c.log).read_text(errors="replace")[-2000:]
             stop()
@@ -229,11 +290,80 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
                            f"{timeout_s:.0f} s; its log:\n{log_tail}")
     if assign:
         try:
-            for c, config in zip(controllers, configs):
+            if sim_bus is not None:
+                state = _assign_can_nodes(state)
+            for c, config in zip(state.controllers, configs):
                 _assign_identity(c, robot, config)
         except BaseException:
             stop()
             raise
+    return state
+
+
+def _start_bus(folder: pathlib.Path, time_scale: float, seed: int, drop_rate: float,
+               corrupt_rate: float, timeout_s: float = 5.0) -> SimBus:
+    """Start the bus simulator on a free port of 127.0.0.1 and read the port it chose."""
+    log = folder / "bus.log"
+    args = [sys.executable, "-m", "tdcr.can.busim", "--port", "0",
+            "--bitrate", str(round(CAN_BITRATE * time_scale)), "--seed", str(seed),
+            "--drop-rate", repr(drop_rate), "--corrupt-rate", repr(corrupt_rate)]
+    with open(log, "wb") as log_file:
+        proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        found = re.search(r"on 127\.0\.0\.1:(\d+)", log.read_text(errors="replace"))
+        if found:
+            return SimBus(int(found.group(1)), proc.pid, str(log))
+        if proc.poll() is not None:
+            break
+        time.sleep(0.02)
+    if proc.poll() is None:
+        proc.kill()
+    raise SimError(f"the CAN bus simulator did not start; its log:\n{log.read_text(errors='replace')[-2000:]}")
+
+
+def _wait_on_bus(state: SimState, timeout_s: float) -> SimState:
+    """Wait until every controller announced its uid on the bus; record the node ids they have."""
+    from tdcr.can import framing, nodes  # python-can, only for CAN sims
+
+    wanted = {c.uid for c in state.controllers}
+    heard: dict[bytes, int] = {}
+    deadline = time.monotonic() + timeout_s
+    bus = nodes.open_bus(state.bus.connection)
+    try:
+        while time.monotonic() < deadline and not wanted <= heard.keys():
+            heard.update(nodes.scan(bus, rounds=1))
+    finally:
+        bus.close()
+    missing = [c for c in state.controllers if c.uid not in heard]
+    if missing:
+        c = missing[0]
+        log_tail = pathlib.Path(c.log).read_text(errors="replace")[-2000:]
+        stop()
+        raise SimError(f"sim controller {c.index} did not announce itself on the CAN bus "
+                       f"{state.bus.connection} within {timeout_s:.0f} s; its log:\n{log_tail}")
+    return record_can_nodes({uid: (0 if node == framing.NODE_UNASSIGNED else node)
+                             for uid, node in heard.items()}, state)
+
+
+def _assign_can_nodes(state: SimState) -> SimState:
+    """Give every controller on the bus node id index + 1 (what `tdcr scan` does on real buses)."""
+    from tdcr.can import nodes
+
+    assigned = nodes.assign_nodes(state.bus.connection, {c.uid: c.index + 1 for c in state.controllers})
+    return record_can_nodes(assigned, state)
+
+
+def record_can_nodes(node_of_uid: dict[bytes, int], state: SimState | None = None) -> SimState:
+    """Note the CAN node ids controllers have now (after a scan assigned them) in the state file,
+    so `state.connections` and every host command's default target reach them."""
+    state = state or read_state()
+    if state is None or state.bus is None:
+        raise SimError("no CAN sim is running (start one with `tdcr sim start --bus can`)")
+    controllers = tuple(dataclasses.replace(c, node=node_of_uid.get(c.uid, c.node)) for c in state.controllers)
+    state = dataclasses.replace(state, controllers=controllers)
+    _write_state(state)
     return state
 
 
@@ -264,6 +394,22 @@ def _is_sim_process(pid: int) -> bool:
     return pathlib.Path(cmdline.decode(errors="replace")).name == sim_binary().name
 
 
+def _is_bus_process(pid: int) -> bool:
+    try:
+        return b"tdcr.can.busim" in pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return False
+
+
+def _wait_or_kill(pids: list[int], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    for pid in pids:
+        while _alive(pid) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
 def stop(timeout_s: float = 5.0) -> list[SimController]:
     """Stop every process the last start recorded; returns the ones that were running."""
     state = read_state()
@@ -274,12 +420,11 @@ def stop(timeout_s: float = 5.0) -> list[SimController]:
         if _alive(c.pid) and _is_sim_process(c.pid):
             os.kill(c.pid, signal.SIGTERM)
             stopped.append(c)
-    deadline = time.monotonic() + timeout_s
-    for c in stopped:
-        while _alive(c.pid) and time.monotonic() < deadline:
-            time.sleep(0.02)
-        if _alive(c.pid):
-            os.kill(c.pid, signal.SIGKILL)
+    _wait_or_kill([c.pid for c in stopped], timeout_s)
+    # The bus goes last, so no controller sees its bus vanish while it is still running.
+    if state.bus is not None and _alive(state.bus.pid) and _is_bus_process(state.bus.pid):
+        os.kill(state.bus.pid, signal.SIGTERM)
+        _wait_or_kill([state.bus.pid], timeout_s)
     _state_file().unlink(missing_ok=True)
     return stopped
 

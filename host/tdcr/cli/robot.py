@@ -415,8 +415,8 @@ def run_simple(args) -> int:
                 if blocking:
                     raise MotionError("cannot arm: " + "; ".join(blocking))
                 link.arm()
-                print("armed: start the motion now (without setpoints the controllers disarm after "
-                      "their watchdog time, WDG_TIMEOUT_MS + WDG_HOLD_MS)")
+                print("armed and holding: start a motion (`tdcr move`, `play`, `jog`) within ARM_IDLE_MS "
+                      "(30 s by default), else the controllers disarm by themselves")
             elif args.action == "disarm":
                 link.disarm()
                 print("disarmed")
