@@ -45,8 +45,9 @@ protocol: $(STAMP)
 docs: $(STAMP)
 	$(VPY) protocol/make_docs.py
 
-demo: $(STAMP) protocol
-	$(VENV)/bin/tdcr kin demo
+# The seed's experiment on SITL (1-segment prototype, then the 2-segment design): see tools/demo.py.
+demo: $(STAMP) sim
+	$(VPY) tools/demo.py
 
 test: test-host test-firmware test-system test-fuzz
 

@@ -33,7 +33,11 @@ FAULT_NOT_HOMED = 256  # a condition, not a fault that stops motion
 # Host-side bounds for fast sims: Python cannot keep a steadier beat than about this.
 MAX_HOST_RATE_HZ = 500.0
 MIN_HOST_LEAD_S = 0.01
-SLEW = 0.04  # largest change of setpoint spacing per tick from clock refits (plans keep 5 % margin)
+# Each controller's stamps follow its own clock fit, but their spacing stays within SLEW of the
+# planned robot-clock period: enough to track controllers whose clocks run a few percent apart
+# (crystals, a loaded sim), while a bad refit can speed a step up by at most 25 %. Plans use 95 %
+# of the rated speed and the firmware rejects steps above SP_SPEED_TOL (1.5) times it.
+SLEW = 0.25
 
 
 @dataclass
@@ -195,18 +199,15 @@ class Streamer:
         return text
 
     def _stamp(self, controller, host_due: float, first: bool) -> int:
-        """The controller time of a tick: the clock map's, but slewed by at most SLEW of a period per
-        tick, so a refit of the map (new TIMESYNC samples) bends the spacing of the setpoints by a
-        few percent instead of making one step faster than planned."""
+        """The controller time of a tick: the clock map's, but spaced from the previous stamp by the
+        planned robot-clock period within SLEW, so a refit of the map (new TIMESYNC samples) bends
+        the spacing of the setpoints a little instead of making one step much faster than planned."""
         ideal = controller.clock.map.to_controller_us(host_due)
         previous = self._stamps.get(controller.component_id)
         if first or previous is None:
             stamp = ideal
         else:
-            # The planned spacing on the robot's clock, fixed for the stream: the samples were
-            # taken this far apart, so stamping them closer (a refit that lowers the rate
-            # estimate) would command more than the planned speed.
-            step = self._robot_step_us
+            step = self._robot_step_us  # the samples were taken this far apart in robot time
             stamp = previous + int(round(min(max(ideal - previous, step * (1 - SLEW)), step * (1 + SLEW))))
         self._stamps[controller.component_id] = stamp
         return stamp

@@ -1,0 +1,134 @@
+#!/usr/bin/env python3
+"""`make demo`: the seed paper's experiment end to end on SITL, with the commands a user would type.
+
+Part 1, the seed's 1-segment prototype: planar bend (phi = 0, s = 0.22 m) with kappa from 0 to
+1/0.14 m^-1 and back, within the actuators' 5.7 mm/s, three times like the seed's three tests;
+each run recorded, the RMSE of the seed's Eq. 8 printed beside the seed's Table 2, a plot like
+its Fig. 9 written. Part 2, the 2-segment extended design: a 3D tip path through inverse
+kinematics, recorded and validated the same way. SITL is stopped at the end, also on failure.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import shlex
+import subprocess
+import sys
+import time
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+OUT = REPO / "out" / "demo"
+TDCR = [sys.executable, "-m", "tdcr"]
+
+# The sim runs this many times faster than real time so the demo stays short; every speed limit
+# holds on the controllers' clock (rates, leads and durations are all in robot time).
+TIME_SCALE = 3.0
+KAPPA_MAX = 1 / 0.14          # 1/m, the seed's largest curvature
+BEND_SECONDS = 15.0           # 0 -> KAPPA_MAX; the busiest cable then peaks near 5.0 mm/s
+SEED_TABLE_2_RMSE_M = (0.0156, 0.0352, 0.0016)  # the seed's three tests, in m
+
+
+def run(*args: str, capture: bool = False) -> str:
+    print(f"$ tdcr {' '.join(shlex.quote(a) for a in args)}", flush=True)
+    result = subprocess.run([*TDCR, *args], cwd=REPO, text=True,
+                            stdout=subprocess.PIPE if capture else None)
+    if result.returncode != 0:
+        raise SystemExit(f"demo: `tdcr {' '.join(args)}` failed with exit code {result.returncode}")
+    return result.stdout if capture else ""
+
+
+def write_planar_experiment(path: pathlib.Path) -> None:
+    """t,kappa1,phi1: a smooth (cosine) bend up to KAPPA_MAX and back, sampled every 0.25 s."""
+    rows = ["t,kappa1,phi1"]
+    steps = int(2 * BEND_SECONDS / 0.25)
+    for i in range(steps + 1):
+        t = i * 0.25
+        kappa = KAPPA_MAX * (1 - math.cos(math.pi * t / BEND_SECONDS)) / 2
+        rows.append(f"{t:.2f},{kappa:.6f},0")
+    path.write_text("\n".join(rows) + "\n")
+
+
+def write_3d_path(path: pathlib.Path) -> None:
+    """t,x,y,z: a tilted circle around the 2-segment robot's axis, reached from straight."""
+    rows = ["t,x,y,z"]
+    radius, z0, tilt = 0.06, 0.42, 0.01  # inside the stroke-limited workspace
+    lead_in = 10.0
+    rows.append(f"0,0,0,{0.44:.4f}")
+    for i in range(41):
+        a = 2 * math.pi * i / 40
+        t = lead_in + i * 1.0
+        rows.append(f"{t:.2f},{radius * math.cos(a):.5f},{radius * math.sin(a):.5f},"
+                    f"{z0 + tilt * math.sin(a):.5f}")
+    path.write_text("\n".join(rows) + "\n")
+
+
+def rmse_of(recording: pathlib.Path, plot: pathlib.Path) -> dict:
+    out = run("validate", str(recording), "--plot", str(plot), "--json", capture=True)
+    return next(iter(json.loads(out).values()))
+
+
+def part_prototype() -> list[dict]:
+    print("\n== Part 1: the seed's 1-segment prototype, planar experiment ==", flush=True)
+    plan = OUT / "seed_planar.csv"
+    write_planar_experiment(plan)
+    # Encoder count jitter makes the three runs differ a little, as real tests do.
+    run("sim", "start", "--robot", "prototype", "--fresh", "--time-scale", str(TIME_SCALE),
+        "--noise", "2")
+    try:
+        run("home", "--method", "current")
+        results = []
+        for test in (1, 2, 3):
+            recording = OUT / f"prototype_test{test}.csv"
+            run("arm")
+            run("play", str(plan), "--record", str(recording))
+            results.append(rmse_of(recording, OUT / f"prototype_test{test}.png"))
+        run("validate", *(str(OUT / f"prototype_test{t}.csv") for t in (1, 2, 3)),
+            "--plot", str(OUT / "prototype_fig9.png"))
+    finally:
+        run("sim", "stop")
+    print("\nRMSE (Eq. 8), tdcr on SITL beside the seed's Table 2 (video-tracked prototype):")
+    print(f"{'test':>6}  {'tdcr SITL (m)':>14}  {'seed (m)':>9}")
+    for test, (ours, theirs) in enumerate(zip(results, SEED_TABLE_2_RMSE_M), start=1):
+        print(f"{test:>6}  {ours['total']:14.5f}  {theirs:9.4f}")
+    mean_ours = sum(r["total"] for r in results) / len(results)
+    mean_seed = sum(SEED_TABLE_2_RMSE_M) / 3
+    print(f"{'mean':>6}  {mean_ours:14.5f}  {mean_seed:9.4f}   (the seed prints 0.0023, which does not "
+          f"follow from its own three values)")
+    print("SITL measures the tip through the encoders and the model, so its error is the control "
+          "loop's; the seed's includes the model's error against the real robot.")
+    return results
+
+
+def part_extended() -> dict:
+    print("\n== Part 2: the 2-segment extended design, 3D tip path through IK ==", flush=True)
+    plan = OUT / "extended_circle.csv"
+    write_3d_path(plan)
+    run("sim", "start", "--robot", "extended", "--fresh", "--time-scale", str(TIME_SCALE))
+    try:
+        run("home", "--method", "current")
+        run("arm")
+        recording = OUT / "extended_circle_run.csv"
+        run("play", str(plan), "--stretch", "--record", str(recording))
+        result = rmse_of(recording, OUT / "extended_circle.png")
+        run("status")
+    finally:
+        run("sim", "stop")
+    print(f"\n2-segment tip path: RMSE {result['total']:.5f} m over {result['n']} samples")
+    return result
+
+
+def main() -> int:
+    OUT.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+    part_prototype()
+    part_extended()
+    print(f"\ndemo done in {time.monotonic() - started:.0f} s; plots and recordings in {OUT.relative_to(REPO)}/")
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    sys.exit(main())
