@@ -1,6 +1,8 @@
-/* hal.h for the sim port: simulated clock and actuators, MAVLink over UDP, flash in a file. */
+/* hal.h for the sim port: simulated clock and actuators, MAVLink over UDP or CAN, flash in a file. */
 #define _DEFAULT_SOURCE
 #include "hal/hal.h"
+#include "core/can_serial.h"
+#include "ports/sim/can_client.h"
 #include "ports/sim/sim.h"
 
 #include <arpa/inet.h>
@@ -19,6 +21,7 @@
 #define MAX_PEERS 4
 #define RESET_CAUSE_ENV "TDCR_SIM_RESET_CAUSE"  /* set across hal_reboot's re-exec */
 #define PEER_TIMEOUT_NS 10000000000ll  /* forget a client silent for 10 s of wall time */
+#define CAN_CONNECT_TIMEOUT_MS 5000
 
 typedef struct {
     struct sockaddr_in addr;
@@ -38,6 +41,11 @@ static struct {
     size_t tx_len;
     uint8_t flash[SIM_FLASH_PAGES][SIM_FLASH_PAGE_SIZE];
     char **argv;
+    bool can_mode;             /* --can: the link runs over the simulated CAN bus          */
+    bool can_started;          /* sim_board_can_start has run                              */
+    sim_can_client_t can_client;
+    can_driver_t can_driver;
+    can_serial_t can;
 } board;
 
 static int64_t wall_ns(void)
@@ -95,6 +103,15 @@ bool sim_board_open(const sim_options_t *options, const plant_config_t *plant, u
                 strerror(errno));
         return false;
     }
+    if (options->can_bus != NULL) {
+        board.can_mode = true;
+        board.sock = -1;
+        if (!sim_can_connect(&board.can_client, options->can_bus, CAN_CONNECT_TIMEOUT_MS)) {
+            return false;
+        }
+        board.can_driver = sim_can_driver(&board.can_client);
+        return true;
+    }
     board.sock = socket(AF_INET, SOCK_DGRAM, 0);
     if (board.sock < 0) {
         perror("tdcr-sim: socket");
@@ -142,8 +159,40 @@ static void remember_peer(const struct sockaddr_in *from, int64_t now)
     board.peers[oldest].last_heard_ns = now;
 }
 
-void sim_board_service_link(void)
+void sim_board_can_start(uint8_t node)
 {
+    if (!board.can_mode) {
+        return;
+    }
+    uint8_t uid[HAL_UNIQUE_ID_BYTES];
+    hal_unique_id(uid);
+    can_serial_init(&board.can, uid, node, CAN_CLASSIC_MAX_DATA, hal_micros());
+    /* The bus runs in wall time, the firmware in simulated time: keep the reassembly timeout
+     * at its real 100 ms of wall time, or a fast sim would time out frames still arriving. */
+    board.can.rx.timeout_us = (uint32_t)(CAN_RX_TIMEOUT_DEFAULT_US * board.options.time_scale);
+    board.can_started = true;
+}
+
+static bool service_can(uint8_t *can_node)
+{
+    if (!board.can_started) {
+        return false;
+    }
+    sim_can_pump(&board.can_client);
+    uint8_t node = CAN_NODE_UNASSIGNED;
+    bool assigned = can_serial_poll(&board.can, &board.can_driver, hal_micros(), &node);
+    sim_can_flush(&board.can_client);
+    if (assigned && can_node != NULL) {
+        *can_node = node;
+    }
+    return assigned;
+}
+
+bool sim_board_service_link(uint8_t *can_node)
+{
+    if (board.can_mode) {
+        return service_can(can_node);
+    }
     int64_t now = wall_ns();
     if (board.tx_len > 0) {
         for (int i = 0; i < MAX_PEERS; i++) {
@@ -179,6 +228,7 @@ void sim_board_service_link(void)
             board.rx_head = next;
         }
     }
+    return false;
 }
 
 void sim_board_pace(void)
@@ -218,6 +268,9 @@ uint16_t hal_encoder_count(uint8_t channel)
 
 size_t hal_serial_read(uint8_t *buf, size_t max)
 {
+    if (board.can_mode) {
+        return board.can_started ? can_serial_read(&board.can, buf, max) : 0;
+    }
     size_t n = 0;
     while (n < max && board.rx_tail != board.rx_head) {
         buf[n++] = board.rx[board.rx_tail];
@@ -228,6 +281,9 @@ size_t hal_serial_read(uint8_t *buf, size_t max)
 
 size_t hal_serial_write(const uint8_t *buf, size_t len)
 {
+    if (board.can_mode) {
+        return board.can_started ? can_serial_write(&board.can, buf, len) : 0;
+    }
     size_t room = TX_BUFFER_SIZE - board.tx_len;
     size_t n = len < room ? len : room;
     memcpy(board.tx + board.tx_len, buf, n);
@@ -289,8 +345,12 @@ void hal_watchdog_kick(void)
 
 void hal_reboot(void)
 {
-    sim_board_service_link();  /* let the COMMAND_ACK out first */
-    close(board.sock);
+    sim_board_service_link(NULL);  /* let the COMMAND_ACK out first */
+    if (board.can_mode) {
+        sim_can_close(&board.can_client);
+    } else {
+        close(board.sock);
+    }
     if (board.argv != NULL) {
         setenv(RESET_CAUSE_ENV, "software", 1);
         execv("/proc/self/exe", board.argv);

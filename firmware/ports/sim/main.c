@@ -7,6 +7,9 @@
 #include <string.h>
 
 #include "core/app.h"
+#include "core/can_transport.h"
+#include "core/events.h"
+#include "core/params.h"
 #include "ports/sim/sim.h"
 
 #ifndef PIO_UNIT_TESTING
@@ -27,10 +30,12 @@ static void on_signal(int sig)
 static void usage(FILE *out)
 {
     fprintf(out,
-            "usage: tdcr-sim --port PORT [options]\n"
+            "usage: tdcr-sim (--port PORT | --can HOST:PORT:CHANNEL) [options]\n"
             "  --index N          controller index (unique id, default 0)\n"
             "  --actuators 3|6    factory-default actuator count (default 3)\n"
-            "  --port PORT        UDP port on 127.0.0.1 for MAVLink (required)\n"
+            "  --port PORT        UDP port on 127.0.0.1 for MAVLink\n"
+            "  --can H:P:CH       MAVLink over CAN instead: the socketcand bus at H:P, channel CH\n"
+            "                     (python -m tdcr.can.busim); node id from CAN_NODE_ID\n"
             "  --time-scale S     simulated seconds per wall second (default 1)\n"
             "  --seed N           seed of the encoder noise (default 1)\n"
             "  --flash FILE       file that holds the flash pages (default: RAM only)\n"
@@ -54,6 +59,20 @@ static bool parse_double(const char *text, const char *name, double min, double 
     return true;
 }
 
+/* The host assigned a CAN node id: store it as CAN_NODE_ID so it survives a reboot. */
+static void keep_can_node(uint8_t node)
+{
+    app_t *app = app_instance();
+    float value = node == CAN_NODE_UNASSIGNED ? (float)PARAM_CAN_NODE_UNASSIGNED : (float)node;
+    params_set(P_CAN_NODE_ID, value, false);
+    if (controller_outputs_active(&app->controller)) {
+        /* A flash write stalls a real MCU: never while the outputs are driven. */
+        events_post(EVENT_WARNING, "CAN node id %u in use, not saved: armed", (unsigned)node);
+        return;
+    }
+    app_save_params(app);
+}
+
 int main(int argc, char **argv)
 {
     static const struct option options[] = {
@@ -62,9 +81,11 @@ int main(int argc, char **argv)
         {"seed", required_argument, NULL, 's'},      {"flash", required_argument, NULL, 'f'},
         {"counts-per-mm", required_argument, NULL, 'c'}, {"noise", required_argument, NULL, 'n'},
         {"backlash", required_argument, NULL, 'b'},  {"deadband", required_argument, NULL, 'd'},
-        {"help", no_argument, NULL, 'h'},            {NULL, 0, NULL, 0},
+        {"can", required_argument, NULL, 'C'},       {"help", no_argument, NULL, 'h'},
+        {NULL, 0, NULL, 0},
     };
-    sim_options_t sim = {.controller_index = 0, .udp_port = 0, .time_scale = 1.0, .flash_path = NULL};
+    sim_options_t sim = {.controller_index = 0, .udp_port = 0, .time_scale = 1.0, .flash_path = NULL,
+                         .can_bus = NULL};
     plant_config_t plant = plant_default_config();
     double index = 0, actuators = 3, port = 0, seed = 1;
     int opt;
@@ -77,6 +98,7 @@ int main(int argc, char **argv)
         case 't': ok = parse_double(optarg, "--time-scale", 0.01, 1000, &sim.time_scale); break;
         case 's': ok = parse_double(optarg, "--seed", 0, 4294967295.0, &seed); break;
         case 'f': sim.flash_path = optarg; break;
+        case 'C': sim.can_bus = optarg; break;
         case 'c': ok = parse_double(optarg, "--counts-per-mm", 0.1, 10000, &plant.counts_per_mm); break;
         case 'n': ok = parse_double(optarg, "--noise", 0, 100, &plant.noise_counts); break;
         case 'b': ok = parse_double(optarg, "--backlash", 0, 10, &plant.backlash_mm); break;
@@ -88,8 +110,10 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    if (port == 0 || (actuators != 3 && actuators != 6)) {
-        fprintf(stderr, "tdcr-sim: %s\n", port == 0 ? "--port is required" : "--actuators must be 3 or 6");
+    if ((port == 0) == (sim.can_bus == NULL) || (actuators != 3 && actuators != 6)) {
+        fprintf(stderr, "tdcr-sim: %s\n", (actuators != 3 && actuators != 6)
+                                               ? "--actuators must be 3 or 6"
+                                               : "give one of --port and --can");
         usage(stderr);
         return 2;
     }
@@ -110,10 +134,15 @@ int main(int argc, char **argv)
     };
     const app_options_t app_options = {overrides, sizeof overrides / sizeof overrides[0]};
     app_init(&app_options);
+    int can_node = params_get_int(P_CAN_NODE_ID);
+    sim_board_can_start((uint8_t)(can_node == PARAM_CAN_NODE_UNASSIGNED ? CAN_NODE_UNASSIGNED : can_node));
     while (!stop_requested) {
         /* The socket and the wall clock are touched once per simulated millisecond: per-step
          * syscalls would cost a quarter of a core per controller at real time. */
-        sim_board_service_link();
+        uint8_t assigned;
+        if (sim_board_service_link(&assigned)) {
+            keep_can_node(assigned);
+        }
         for (unsigned step = 0; step < SIM_STEPS_PER_SLICE; step++) {
             app_poll();
             sim_board_advance(SIM_STEP_US);
