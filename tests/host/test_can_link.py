@@ -43,7 +43,8 @@ def collect(conn, count, timeout=5.0):
 
 def test_connection_strings():
     spec = parse_connection("can:socketcand:127.0.0.1:29536:vcan0:node=3")
-    assert spec.bus_kwargs == {"interface": "socketcand", "host": "127.0.0.1", "port": 29536, "channel": "vcan0"}
+    assert spec.bus_kwargs == {"interface": "socketcand", "host": "127.0.0.1", "port": 29536, "channel": "vcan0",
+                                "tcp_tune": True}
     assert (spec.node, spec.local, spec.fd) == (3, 0, False)
     spec = parse_connection("can:slcan:/dev/ttyACM0@115200:node=all:bitrate=500000")
     assert spec.bus_kwargs == {"interface": "slcan", "channel": "/dev/ttyACM0@115200", "bitrate": 500000}

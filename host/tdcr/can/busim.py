@@ -61,6 +61,7 @@ class _Client:
         self.channel: str | None = None
         self.raw_since: float | None = None  # monotonic time of `< rawmode >`
         self.tx: collections.deque[_Frame] = collections.deque()
+        self.want_write = False  # registered for EVENT_WRITE (output waiting for the socket)
 
     def on_bus(self, now: float) -> bool:
         return self.raw_since is not None and now - self.raw_since >= JOIN_DELAY
@@ -301,11 +302,15 @@ class BusSimulator:
             self._drop_client(client)
             return
         del client.outbuf[:sent]
-        events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.outbuf else 0)
-        try:
-            self._selector.modify(client.sock, events)
-        except (KeyError, ValueError):
-            pass
+        # Re-register only when that changes: an epoll_ctl per delivered frame was a third of
+        # the simulator's time with a few nodes on a busy bus.
+        if bool(client.outbuf) != client.want_write:
+            client.want_write = bool(client.outbuf)
+            events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.want_write else 0)
+            try:
+                self._selector.modify(client.sock, events)
+            except (KeyError, ValueError):
+                pass
 
 
 def main(argv=None) -> int:

@@ -64,8 +64,11 @@ def parse_connection(connection: str) -> CanConnectionSpec:
     if interface == "socketcand":
         if len(positional) != 3 or not positional[1].isdigit():
             raise CanConnectionError(f"{connection}: write can:socketcand:HOST:PORT:CHANNEL[:node=N]")
+        # tcp_tune: TCP_NODELAY + QUICKACK. Without it Nagle holds each fragment after the first
+        # until the previous one is acknowledged, and delayed ACKs make that up to 200 ms: a
+        # setpoint's 7 fragments would arrive late (seen on the bus simulator).
         bus_kwargs = {"interface": interface, "host": positional[0], "port": int(positional[1]),
-                      "channel": positional[2]}
+                      "channel": positional[2], "tcp_tune": True}
     else:
         if len(positional) != 1:
             raise CanConnectionError(f"{connection}: write can:{interface}:CHANNEL[:node=N]")

@@ -1,4 +1,4 @@
-"""`tdcr sim start|stop|status`: run the firmware in SITL, one process per controller."""
+"""`tdcr sim start|stop|status`: run the firmware in SITL, one process per controller (UDP or a simulated CAN bus)."""
 
 from __future__ import annotations
 
@@ -24,6 +24,11 @@ def register(subparsers) -> None:
                             "by default each gets the identity of the robot file")
     start.add_argument("--port", type=int, default=sim.FIRST_PORT,
                        help=f"first UDP port (default {sim.FIRST_PORT})")
+    start.add_argument("--bus", choices=("udp", "can"), default="udp",
+                       help="udp: one UDP port per controller (default); can: every controller on "
+                            "one simulated CAN bus on 127.0.0.1 (python-can's socketcand interface)")
+    start.add_argument("--can-drop-rate", type=float, default=0.0,
+                       help="--bus can: chance that a node misses a frame (fault injection)")
     start.add_argument("--noise", type=float, default=0.0, help="encoder count jitter, counts p-p")
     start.add_argument("--backlash", type=float, default=0.0, help="actuator backlash, mm")
     start.set_defaults(func=run_start)
@@ -40,26 +45,32 @@ def run_start(args: argparse.Namespace) -> int:
     extra = ("--noise", repr(args.noise), "--backlash", repr(args.backlash))
     state = sim.start(robot, args.robot or robot.name, time_scale=args.time_scale,
                       seed=args.seed, fresh=args.fresh, first_port=args.port, extra_args=extra,
-                      assign=not args.unassigned)
+                      assign=not args.unassigned, bus=args.bus, can_drop_rate=args.can_drop_rate)
     print(f"sim running for robot {state.robot} at time scale {state.time_scale:g}:")
+    if state.bus is not None:
+        print(f"  CAN bus simulator: {state.bus.connection} (log {state.bus.log})")
     for c in state.controllers:
         segs = ",".join(str(s) for s in c.segments)
-        print(f"  controller {c.index}: {c.actuators} actuators, segments {segs}: {c.connection}")
+        print(f"  controller {c.index}: {c.actuators} actuators, segments {segs}: "
+              f"{c.connection or f'unassigned on the CAN bus (uid {c.uid.hex()}): run `tdcr scan`'}")
     return 0
 
 
 def run_stop(args: argparse.Namespace) -> int:
-    stopped = sim.stop()
+    stopped = sim.stop()  # and the CAN bus simulator, if there is one
     print(f"stopped {len(stopped)} sim controller(s)" if stopped else "no sim was running")
     return 0
 
 
 def run_status(args: argparse.Namespace) -> int:
     entries = sim.status()
+    state = sim.read_state()
+    if state is not None and state.bus is not None:
+        print(f"CAN bus simulator: pid {state.bus.pid} {state.bus.connection} (log {state.bus.log})")
     if not entries:
         print("no sim is running (start one with `tdcr sim start`)")
         return 1
     for c, alive in entries:
         print(f"controller {c.index}: {'running' if alive else 'STOPPED'} pid {c.pid} "
-              f"{c.connection} (log {c.log})")
+              f"{c.connection or 'CAN, no node id yet'} (log {c.log})")
     return 0 if all(alive for _, alive in entries) else 1

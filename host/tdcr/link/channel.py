@@ -1,4 +1,4 @@
-"""One MAVLink connection (serial, UDP or TCP): a receive thread that fans messages out to listeners."""
+"""One MAVLink connection (serial, UDP, TCP or CAN): a receive thread that fans messages out to listeners."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ Listener = Callable[[Any], None]
 # port, written PORT or PORT,BAUD (a ':' would make pymavlink read it as a UDP address).
 _SOCKET_PREFIXES = ("tcp:", "tcpin:", "udp:", "udpin:", "udpout:", "udpbcast:")
 DEFAULT_BAUD = 115200
+_CAN_PREFIX = "can:"  # MAVLink over CAN (docs/can.md): tdcr.can.link, which mavutil does not know
 
 
 def _split_serial(connection: str) -> tuple[str, int]:
@@ -26,6 +27,16 @@ def _split_serial(connection: str) -> tuple[str, int]:
         return port, int(baud)
     except ValueError:
         raise LinkError(f"{connection}: baud rate '{baud}' is not an integer (write PORT,BAUD)") from None
+
+
+def _open_can(connection: str, source_system: int, source_component: int):
+    from tdcr.can.link import CanConnectionError, open_connection  # python-can only when used
+
+    try:
+        return open_connection(connection, source_system=source_system,
+                               source_component=source_component, dialect="tdcr")
+    except CanConnectionError as exc:
+        raise LinkError(str(exc)) from None
 
 
 class Waiter:
@@ -74,7 +85,9 @@ class Channel:
         self.connection = connection
         protocol.use_with_mavutil()
         try:
-            if connection.startswith(_SOCKET_PREFIXES):
+            if connection.startswith(_CAN_PREFIX):
+                self._conn = _open_can(connection, source_system, source_component)
+            elif connection.startswith(_SOCKET_PREFIXES):
                 self._conn = mavutil.mavlink_connection(
                     connection, source_system=source_system, source_component=source_component,
                     dialect="tdcr", autoreconnect=False)
@@ -160,3 +173,9 @@ class Channel:
     @property
     def closed(self) -> bool:
         return self._closed.is_set()
+
+    @property
+    def loss_rate(self) -> float | None:
+        """Fraction of frames from the controller lost in transport, where the transport knows it
+        (CAN reassembly); None for serial/UDP/TCP."""
+        return getattr(self._conn, "loss_rate", None)
