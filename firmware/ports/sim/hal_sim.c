@@ -98,6 +98,11 @@ bool sim_board_open(const sim_options_t *options, const plant_config_t *plant, u
     board.options = *options;
     plant_init(&board.plant, plant, seed);
     board.wall_start_ns = wall_ns();
+    /* Ground truth for tests that check the host's clock mapping: simulated time 0 is this
+     * CLOCK_MONOTONIC instant, and simulated time runs time_scale times faster from there. */
+    printf("tdcr-sim: clock 0 us at monotonic %lld ns, time scale %g\n",
+           (long long)board.wall_start_ns, options->time_scale);
+    fflush(stdout);
     if (!flash_load()) {
         fprintf(stderr, "tdcr-sim: cannot use flash file %s: %s\n", options->flash_path,
                 strerror(errno));
