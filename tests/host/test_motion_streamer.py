@@ -11,6 +11,7 @@ from tdcr.errors import LinkLostError, MotionError, MotionInterrupted
 from tdcr.kinematics import Arc
 from tdcr.link import RobotLink
 from tdcr.motion import KinematicModel, Streamer, joint_move
+from tdcr.motion.streamer import SLEW
 from tdcr.robot import load_robot
 
 SCALE = 5.0  # the fakes' clocks run 5x faster: a 4 s move takes 0.8 s
@@ -51,9 +52,11 @@ def test_move_reaches_the_goal_with_synchronous_timed_setpoints(robot2):
     a, b = ([sp for sp in fake.setpoints] for fake in fakes)
     assert len(a) == len(b) == result.setpoints
     assert a[0][3] & 2 and not a[1][3] & 2  # CLEAR_QUEUE on the first setpoint only
-    # Stamps 1/50 s apart on the controller clocks, whatever their rate.
+    # Stamps 1/50 s apart on the controller clocks, whatever their rate: on average exactly, each
+    # within the slew the streamer allows for following clock refits.
     stamps_a = np.array([sp[1] for sp in a])
-    assert np.allclose(np.diff(stamps_a), 0.02, rtol=0.05)
+    assert np.allclose(np.diff(stamps_a), 0.02, rtol=SLEW)
+    assert abs(np.mean(np.diff(stamps_a)) - 0.02) < 0.0002
     # Synchronous: setpoint k is due at the same host instant on both controllers.
     host_a, host_b = (fake._start + (np.array([sp[1] for sp in sps]) - fake.clock_offset) / SCALE
                       for fake, sps in zip(fakes, (a, b)))
