@@ -42,13 +42,19 @@ def free_port() -> int:
 
 
 class Qemu:
-    """One emulated board: its USART1 is a TCP server on 127.0.0.1 that pymavlink connects to."""
+    """One emulated board: its USART1 is a TCP server on 127.0.0.1 that pymavlink connects to.
+
+    -icount shift=auto derives the guest's clock from the instructions it executes (kept near
+    wall time on average): when the host is busy and QEMU gets no CPU, the guest's time stands
+    still with it, instead of a control tick appearing to last as long as the host's stall
+    (which latched LOOP_OVERRUN in about one run in five on a loaded machine without it).
+    """
 
     def __init__(self, image: pathlib.Path):
         self.port = free_port()
         self.connection = f"tcp:127.0.0.1:{self.port}"
         self.process = subprocess.Popen(
-            ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+            ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-icount", "shift=auto",
              "-serial", f"tcp:127.0.0.1:{self.port},server,nowait", "-kernel", str(image)],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self._wait_listening()

@@ -93,7 +93,7 @@ def test_provision_reboot_home_arm_and_move(qemu, capsys):
         assert status_of(link).reset_cause == protocol.TDCR_RESET_CAUSE_SOFTWARE
 
     code, out, err = tdcr(qemu, capsys, "home", "--method", "end-stop", "--timeout", "10")
-    assert code == 0, err
+    assert code == 0, err + out
     code, out, err = tdcr(qemu, capsys, "status", "--json")
     assert code == 0, err
     before = json.loads(out)["controllers"][0]
