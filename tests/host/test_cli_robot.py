@@ -127,7 +127,17 @@ def test_validate_tracker_export_against_a_reference(tmp_path, capsys):
     assert result["n"] == 10 and "y" not in result
 
 
-def test_jog_through_a_pipe_moves_and_explains_unreachable_targets(fake, monkeypatch, capsys):
+def test_jog_through_a_pipe_moves_and_explains_unreachable_targets(monkeypatch, capsys):
+    # Jog solves IK between setpoints; a 10x clock would leave only 70 ms of watchdog slack on
+    # the host, less than a loaded CI machine can promise. 3x still keeps the test short.
+    fake = FakeController(time_scale=3.0).start()
+    try:
+        _jog_session(fake, monkeypatch, capsys)
+    finally:
+        fake.stop()
+
+
+def _jog_session(fake, monkeypatch, capsys):
     fake.faults = 0
     read_fd, write_fd = os.pipe()
 

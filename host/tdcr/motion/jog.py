@@ -76,6 +76,9 @@ class JogFeed(Feed):
         self.commanded = np.asarray(start_cables, dtype=float)  # end of the newest move
         self.target_tip = model.tip_from_cables(self.commanded)
         self.target_cables = self.commanded.copy()
+        # Solve once before streaming starts: the first solve builds the IK seed table, which
+        # would otherwise stall the setpoint stream at the first key press.
+        model.solve(self.target_tip, near_cables=self.commanded)
         self.messages = ["ready"]
         self.quit = False
         self._move: Trajectory | None = None
