@@ -19,7 +19,7 @@ PIO_PREP := $(VPY) tools/pio_offline.py
 endif
 PIO := $(PIO_ENV) $(VENV)/bin/pio
 
-.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz bench fuzz protocol docs sim clean
+.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz firmware-size qemu-test bench fuzz protocol docs sim clean
 
 all: test
 
@@ -49,7 +49,7 @@ docs: $(STAMP)
 demo: $(STAMP) sim
 	$(VPY) tools/demo.py
 
-test: test-host test-firmware test-system test-fuzz
+test: test-host test-firmware firmware-size qemu-test test-system test-fuzz
 
 test-host: $(STAMP) protocol
 	$(VPY) -m pytest -q tests/host
@@ -58,6 +58,21 @@ test-firmware: $(STAMP) protocol
 	@$(PYTHON) tools/check_deps.py --require firmware
 	$(PIO_PREP)
 	$(PIO) test -e native
+
+# Release image budget: flash < 64 KiB, RAM < 16 KiB (6 actuators), no malloc/free/_sbrk linked.
+firmware-size: $(STAMP) protocol
+	@$(PYTHON) tools/check_deps.py --require arm
+	$(PIO_PREP)
+	$(PIO) run -s -e nucleo_f446re
+	$(VPY) tools/check_size.py
+
+# The stm32f4 image in qemu-system-arm (netduinoplus2), driven by the unchanged host tool.
+qemu-test: $(STAMP) protocol
+	@$(PYTHON) tools/check_deps.py --require arm
+	@$(PYTHON) tools/check_deps.py --require qemu
+	$(PIO_PREP)
+	$(PIO) run -s -e qemu
+	$(VPY) -m pytest -q tests/qemu
 
 # The SITL firmware (one process per controller, started by `tdcr sim start`).
 sim: $(STAMP) protocol

@@ -18,7 +18,8 @@ from tdcr.errors import LinkError, TdcrError, UsageError
 from tdcr.robot import ControllerConfig, Robot
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
-NOT_FLASHABLE = {"native": "the unit-test build of the core"}
+NOT_FLASHABLE = {"native": "the unit-test build of the core",
+                 "qemu": "the image for QEMU's netduinoplus2 (plant simulated inside; run by make qemu-test)"}
 FLASH_ADDRESS = "0x08000000"  # STM32 internal flash, where the image is linked
 HEARTBEAT_TIMEOUT_S = 15.0  # a board that was just flashed boots within a few seconds
 
