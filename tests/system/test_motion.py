@@ -81,13 +81,20 @@ def test_play_a_trajectory_file_and_record_it(start_sim, tmp_path):
     assert rmse["n"] > 50 and rmse["total"] < 0.002
 
 
-def test_killing_one_controller_mid_motion_stops_the_others_and_names_it(start_sim):
+def _move_underway(start_sim):
+    """A 2-segment sim with a `tdcr move` half a second into its motion: (state, process, link)."""
     state = start_sim("extended", fresh=True, assign=True)
     assert tdcr("home", "--method", "current").returncode == 0
     move = start_tdcr("move", "--position", "0.06,0.0,0.42", "--arm")
-    with connect(state) as link:
-        wait_for(lambda: all(link.state(c) == STATE["ARMED"] for c in link.controllers), 10, "the move to start")
-        time.sleep(0.5)
+    link = connect(state)
+    wait_for(lambda: all(link.state(c) == STATE["ARMED"] for c in link.controllers), 10, "the move to start")
+    time.sleep(0.5)
+    return state, move, link
+
+
+def test_killing_one_controller_mid_motion_stops_the_others_and_names_it(start_sim):
+    state, move, link = _move_underway(start_sim)
+    with link:
         os.kill(state.controllers[1].pid, signal.SIGKILL)
         _, err = move.communicate(timeout=20)
         assert move.returncode != 0
@@ -100,12 +107,8 @@ def test_killing_one_controller_mid_motion_stops_the_others_and_names_it(start_s
 
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGINT"])
 def test_host_stopped_mid_motion_leaves_the_controllers_safe(start_sim, how):
-    state = start_sim("extended", fresh=True, assign=True)
-    assert tdcr("home", "--method", "current").returncode == 0
-    move = start_tdcr("move", "--position", "0.06,0.0,0.42", "--arm")
-    with connect(state) as link:
-        wait_for(lambda: all(link.state(c) == STATE["ARMED"] for c in link.controllers), 10, "the move to start")
-        time.sleep(0.5)
+    state, move, link = _move_underway(start_sim)
+    with link:
         move.send_signal(getattr(signal, how))
         stopped_at = time.monotonic()
         move.communicate(timeout=20)
