@@ -174,27 +174,21 @@ class RobotLink:
 
     def state(self, controller: Controller) -> int | None:
         """The controller's TDCR_CONTROLLER_STATE from its newest heartbeat or cable state."""
-        newest, state = -1.0, None
-        beat = self.telemetry.heartbeats.get(controller.component_id)
-        if beat is not None:
-            newest, state = beat.received, beat.state
-        for info in controller.segments:
-            cable = self.telemetry.cable_states.get(info.segment)
-            if cable is not None and cable.received > newest:
-                newest, state = cable.received, cable.state
-        return state
+        return self._newest(controller, self.telemetry.heartbeats.get(controller.component_id), "state")
 
     def fault_flags(self, controller: Controller) -> int:
         """The controller's newest reported TDCR_FAULT flags (0 before any telemetry)."""
-        newest, flags = -1.0, 0
-        status = self.telemetry.statuses.get(controller.component_id)
-        if status is not None:
-            newest, flags = status.received, status.fault_flags
+        flags = self._newest(controller, self.telemetry.statuses.get(controller.component_id), "fault_flags")
+        return 0 if flags is None else flags
+
+    def _newest(self, controller: Controller, record, field: str):
+        """`field` from whichever is newer: the controller's own record or a cable state of its segments."""
+        newest, value = (record.received, getattr(record, field)) if record is not None else (-1.0, None)
         for info in controller.segments:
             cable = self.telemetry.cable_states.get(info.segment)
             if cable is not None and cable.received > newest:
-                newest, flags = cable.received, cable.fault_flags
-        return flags
+                newest, value = cable.received, getattr(cable, field)
+        return value
 
     def lost(self, timeout: float = 3.0, heartbeat_only: bool = True) -> list[Controller]:
         """Controllers silent for more than timeout s (no heartbeat, or no message at all)."""
