@@ -8,7 +8,6 @@
 #include "ports/stm32f4/flash.h"
 #include "ports/stm32f4/gpio.h"
 #include "ports/stm32f4/reset.h"
-#include "ports/stm32f4/serial.h"
 #include "ports/stm32f4/systick.h"
 #include "ports/stm32f4/watchdog.h"
 
@@ -19,7 +18,7 @@ void hal_init(void)
     systick_init(clocks->sysclk_hz);
     gpio_clocks_enable();
     actuators_init(clocks);   /* outputs at 0 before anything else can command them */
-    serial_init(clocks);
+    /* The link (USART or CAN) starts after the parameters are loaded: link_port_start(). */
     param_flash_init();
     watchdog_start();
     __asm volatile("cpsie i" ::: "memory");

@@ -13,13 +13,18 @@
 #define MCR_TXFP (1u << 2)
 #define MCR_ABOM (1u << 6)
 #define MSR_INAK (1u << 0)
+#define MSR_ERRI (1u << 2)
 #define TSR_ABRQ(mb) (1u << (7u + 8u * (mb)))
 #define TSR_TME(mb) (1u << (26u + (mb)))
+#define TSR_RQCP(mb) (1u << (8u * (mb)))
 #define RF0R_FMP0_MASK 3u
 #define RF0R_FOVR0 (1u << 4)
 #define RF0R_RFOM0 (1u << 5)
+#define IER_TMEIE (1u << 0)
 #define IER_FMPIE0 (1u << 1)
 #define IER_FOVIE0 (1u << 3)
+#define IER_BOFIE (1u << 10)
+#define IER_ERRIE (1u << 15)
 #define ESR_BOFF (1u << 2)
 #define FMR_FINIT (1u << 0)
 #define XIR_TXRQ (1u << 0)          /* TIR: request transmission                    */
@@ -103,7 +108,7 @@ bool bxcan_init(uint8_t node_id, uint32_t btr)
     CAN->MCR = MCR_INRQ | MCR_ABOM | MCR_TXFP;
     CAN->BTR = btr;
     program_filters(node_id);
-    CAN->IER = IER_FMPIE0 | IER_FOVIE0;
+    CAN->IER = IER_FMPIE0 | IER_FOVIE0 | IER_TMEIE | IER_BOFIE | IER_ERRIE;
     CAN->MCR &= ~MCR_INRQ;
     if (!wait_inak(false)) {
         return false;  /* never synchronised with the bus (11 recessive bits) */
@@ -148,6 +153,17 @@ void bxcan_rx0_isr(void)
         drv.head = head + 1u;
         drv.stats.frames_received++;
     }
+}
+
+void bxcan_tx_isr(void)
+{
+    /* RQCPx are rc_w1: writing 1 clears them (and TXOK/ALST/TERR with them); 0s change nothing. */
+    CAN->TSR = TSR_RQCP(0) | TSR_RQCP(1) | TSR_RQCP(2);
+}
+
+void bxcan_sce_isr(void)
+{
+    CAN->MSR = MSR_ERRI;   /* rc_w1; the other writable MSR bits are rc_w1 too and stay as they are */
 }
 
 static bool driver_receive(void *ctx, can_frame_t *frame)

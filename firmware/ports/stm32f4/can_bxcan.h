@@ -5,8 +5,9 @@
 /*
  * Register level, no vendor headers. The port enables the peripheral clock (RCC_APB1ENR bit 25,
  * CAN1EN), muxes the pins (PA11 = CAN1_RX, PA12 = CAN1_TX, or PB8/PB9; alternate function 9),
- * points the CAN1_RX0_IRQHandler vector (IRQ 20) at bxcan_rx0_isr() and enables it in the NVIC,
- * then calls bxcan_init(). The main loop calls bxcan_poll() and hands bxcan_driver() to
+ * points the CAN1_RX0_IRQHandler vector (IRQ 20) at bxcan_rx0_isr(), CAN1_TX (19) at
+ * bxcan_tx_isr() and CAN1_SCE (22) at bxcan_sce_isr(), enables them in the NVIC, then calls
+ * bxcan_init(). The main loop calls bxcan_poll() and hands bxcan_driver() to
  * can_serial_poll(); when bxcan_poll() reports a bus-off recovery the port calls
  * can_serial_restart_partial() (docs/can.md, "Bus-off and errors").
  *
@@ -53,7 +54,9 @@ typedef struct {
 /* 42 MHz APB1 / 3 = 14 MHz, 1 + 11 + 2 = 14 time quanta per bit: 1 Mbit/s, sample point 86 %. */
 #define BXCAN_BTR_1MBIT_42MHZ 0x001A0002u
 
+#ifndef BXCAN_RX_RING
 #define BXCAN_RX_RING 32u           /* frames between the interrupt and the main loop (power of 2) */
+#endif
 #ifndef BXCAN_INIT_POLLS
 #define BXCAN_INIT_POLLS 100000u    /* bound on INAK waits (ms at 168 MHz): QEMU's CAN is a stub that never acks */
 #endif
@@ -83,6 +86,14 @@ can_driver_t bxcan_driver(void);
 
 /* Body of CAN1_RX0_IRQHandler: copy every pending FIFO0 frame into the ring. */
 void bxcan_rx0_isr(void);
+
+/* Body of CAN1_TX_IRQHandler: a mailbox became free. Only acknowledges it: the interrupt's job
+ * is to wake the main loop from WFI so the next fragments follow at once, not a SysTick later. */
+void bxcan_tx_isr(void);
+
+/* Body of CAN1_SCE_IRQHandler: the controller went bus-off. Only acknowledges it (wakes the
+ * main loop, whose bxcan_poll() counts it and handles the recovery). */
+void bxcan_sce_isr(void);
 
 /* Main loop: watch for bus-off; true once when the controller is back on the bus after one
  * (pending mailboxes were aborted: call can_serial_restart_partial()). */

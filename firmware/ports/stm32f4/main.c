@@ -2,7 +2,7 @@
 #include "core/app.h"
 #include "ports/stm32f4/board.h"
 #include "ports/stm32f4/reset.h"
-#include "ports/stm32f4/serial.h"
+#include "ports/stm32f4/link_port.h"
 
 /* Sleep (WFI) until the next interrupt only if the next control tick is at least one SysTick
  * period away: the 1 kHz tick then wakes us in time, whatever LOOP_RATE_HZ is (100-2000 Hz).
@@ -32,10 +32,11 @@ int main(void)
 {
     reset_capture_cause();
     app_init(APP_OPTIONS);   /* calls hal_init; parameters come from flash (set by the host) */
+    link_port_start();       /* USART or CAN, as LINK_PORT says */
     const app_t *app = app_instance();
     for (;;) {
         app_poll();
-        serial_poll();
+        link_port_poll();
         if (control_tick_far_off(app)) {
             wait_for_interrupt();
         }

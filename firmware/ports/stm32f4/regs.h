@@ -77,6 +77,7 @@ typedef struct {
 #define RCC_APB1ENR_TIM13 (1u << 7)
 #define RCC_APB1ENR_TIM14 (1u << 8)
 #define RCC_APB1ENR_USART2 (1u << 17)
+#define RCC_APB1ENR_CAN1 (1u << 25)
 #define RCC_APB2ENR_TIM1 (1u << 0)
 #define RCC_APB2ENR_TIM8 (1u << 1)
 #define RCC_APB2ENR_USART1 (1u << 4)
@@ -145,6 +146,9 @@ typedef struct {
 #define USART_CR1_UE (1u << 13)
 #define USART1_IRQN 37
 #define USART2_IRQN 38
+#define CAN1_TX_IRQN 19
+#define CAN1_RX0_IRQN 20
+#define CAN1_SCE_IRQN 22
 
 /* ---- General-purpose and advanced timers (one layout; absent registers read 0) ---- */
 

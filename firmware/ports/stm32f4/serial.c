@@ -8,20 +8,19 @@
 #define RX_MASK (SERIAL_RX_RING_BYTES - 1u)
 #define TX_MASK (SERIAL_TX_RING_BYTES - 1u)
 
-/* Single producer, single consumer: the interrupt writes rx_head and reads tx_tail, the main
- * loop the other two. Indices run freely and are masked on use, so head - tail is the fill. */
-static struct {
-    volatile uint8_t rx[SERIAL_RX_RING_BYTES];
-    volatile uint8_t tx[SERIAL_TX_RING_BYTES];
-    volatile uint32_t rx_head, rx_tail;
-    volatile uint32_t tx_head, tx_tail;
-    volatile uint32_t rx_dropped;
-} ring;
+/* The rings, owned by link_port.c (they share RAM with the CAN link's buffers). Single producer,
+ * single consumer: the interrupt writes rx_head and reads tx_tail, the main loop the other two.
+ * Indices run freely and are masked on use, so head - tail is the fill. Set before the USART
+ * interrupt is enabled, never changed after. */
+static serial_rings_t *rings;
+#define ring (*rings)
 
 #define USART BOARD_SERIAL_USART
 
-void serial_init(const clock_tree_t *clocks)
+void serial_init(const clock_tree_t *clocks, serial_rings_t *storage)
 {
+    rings = storage;
+    *rings = (serial_rings_t){0};
     uint32_t bus_hz;
     pin_t tx, rx;
     if (BOARD_SERIAL_ON_APB2) {
@@ -99,10 +98,10 @@ void serial_poll(void)
 
 uint32_t serial_rx_dropped(void)
 {
-    return ring.rx_dropped;
+    return rings != NULL ? ring.rx_dropped : 0u;
 }
 
-size_t hal_serial_read(uint8_t *buf, size_t max)
+size_t serial_read(uint8_t *buf, size_t max)
 {
     size_t n = 0;
     uint32_t tail = ring.rx_tail;
@@ -116,7 +115,7 @@ size_t hal_serial_read(uint8_t *buf, size_t max)
     return n;
 }
 
-size_t hal_serial_write(const uint8_t *buf, size_t len)
+size_t serial_write(const uint8_t *buf, size_t len)
 {
     size_t n = 0;
     uint32_t head = ring.tx_head;

@@ -2,6 +2,7 @@
 #ifndef TDCR_STM32F4_SERIAL_H
 #define TDCR_STM32F4_SERIAL_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #include "ports/stm32f4/clock.h"
@@ -13,7 +14,20 @@
 #define SERIAL_RX_RING_BYTES 256u
 #define SERIAL_TX_RING_BYTES 256u
 
-void serial_init(const clock_tree_t *clocks);
+typedef struct {
+    volatile uint8_t rx[SERIAL_RX_RING_BYTES];
+    volatile uint8_t tx[SERIAL_TX_RING_BYTES];
+    volatile uint32_t rx_head, rx_tail;
+    volatile uint32_t tx_head, tx_tail;
+    volatile uint32_t rx_dropped;
+} serial_rings_t;
+
+/* Enable the USART with its receive interrupt, the rings in storage (emptied here). */
+void serial_init(const clock_tree_t *clocks, serial_rings_t *storage);
+
+/* The link's bytes (link_port.c routes hal_serial_read/write here when LINK_PORT = 0). */
+size_t serial_read(uint8_t *buf, size_t max);
+size_t serial_write(const uint8_t *buf, size_t len);
 
 /* Move queued bytes into the USART from the main loop, on boards whose USART raises no
  * transmit interrupt (QEMU); a no-op elsewhere. */

@@ -18,6 +18,9 @@ void HardFault_Handler(void);
 void SysTick_Handler(void);
 void USART1_IRQHandler(void);
 void USART2_IRQHandler(void);
+void CAN1_TX_IRQHandler(void);
+void CAN1_RX0_IRQHandler(void);
+void CAN1_SCE_IRQHandler(void);
 
 /* Exceptions and interrupts the port does not use end in Default_Handler, which treats them
  * as a fault: an unexpected interrupt means the firmware is not what we think it is. */
@@ -55,6 +58,9 @@ const vector_t vector_table[CORE_EXCEPTIONS + DEVICE_IRQS] = {
     [CORE_EXCEPTIONS ... CORE_EXCEPTIONS + DEVICE_IRQS - 1] = Default_Handler,
     [CORE_EXCEPTIONS + USART1_IRQN] = USART1_IRQHandler,
     [CORE_EXCEPTIONS + USART2_IRQN] = USART2_IRQHandler,
+    [CORE_EXCEPTIONS + CAN1_TX_IRQN] = CAN1_TX_IRQHandler,   /* link_port.c (LINK_PORT = 1) */
+    [CORE_EXCEPTIONS + CAN1_RX0_IRQN] = CAN1_RX0_IRQHandler,
+    [CORE_EXCEPTIONS + CAN1_SCE_IRQN] = CAN1_SCE_IRQHandler,
 };
 #pragma GCC diagnostic pop
 

@@ -122,7 +122,20 @@ static void test_init_sets_1_mbit_abom_request_order_and_leaves_init_mode(void)
     TEST_ASSERT_FALSE(fake.MCR & MCR_INRQ);
     TEST_ASSERT_FALSE(fake.MCR & (1u << 4));  /* NART: automatic retransmission stays on */
     TEST_ASSERT_FALSE(fake.FMR & FMR_FINIT);
-    TEST_ASSERT_EQUAL_HEX32(IER_FMPIE0 | IER_FOVIE0, fake.IER);
+    /* Receive into the ring; a freed mailbox and bus-off wake the main loop. */
+    TEST_ASSERT_EQUAL_HEX32(IER_FMPIE0 | IER_FOVIE0 | IER_TMEIE | IER_BOFIE | IER_ERRIE, fake.IER);
+}
+
+static void test_tx_and_error_interrupts_acknowledge_their_flags_only(void)
+{
+    init_ok();
+    fake.TSR = 0;
+    bxcan_tx_isr();
+    /* Writing the three RQCP bits (rc_w1) clears the request-completed flags; no ABRQ, no other bit. */
+    TEST_ASSERT_EQUAL_HEX32((1u << 0) | (1u << 8) | (1u << 16), fake.TSR);
+    fake.MSR = 0;
+    bxcan_sce_isr();
+    TEST_ASSERT_EQUAL_HEX32(MSR_ERRI, fake.MSR & ~MSR_INAK);  /* INAK is the fake hardware's */
 }
 
 static void test_filters_take_our_node_broadcast_and_host_service_frames_only(void)
@@ -243,6 +256,7 @@ int main(void)
 {
     UNITY_BEGIN();
     RUN_TEST(test_init_sets_1_mbit_abom_request_order_and_leaves_init_mode);
+    RUN_TEST(test_tx_and_error_interrupts_acknowledge_their_flags_only);
     RUN_TEST(test_filters_take_our_node_broadcast_and_host_service_frames_only);
     RUN_TEST(test_init_without_a_responding_peripheral_gives_up_and_stays_off);
     RUN_TEST(test_send_fills_a_free_mailbox_and_refuses_when_all_are_busy);

@@ -1,0 +1,143 @@
+/* The host link of the stm32f4 port: hal_serial_* backed by the USART or by CAN1 (LINK_PORT). */
+#include "ports/stm32f4/link_port.h"
+
+#include "core/app.h"
+#include "core/can_serial.h"
+#include "core/events.h"
+#include "core/params.h"
+#include "hal/hal.h"
+#include "ports/stm32f4/board.h"
+#include "ports/stm32f4/can_bxcan.h"
+#include "ports/stm32f4/clock.h"
+#include "ports/stm32f4/gpio.h"
+#include "ports/stm32f4/serial.h"
+
+/* The bit timing in can_bxcan.h is for APB1 = 42 MHz: SYSCLK 168 MHz / 4 (clock.c). */
+#define CAN_APB1_HZ 42000000u
+_Static_assert(BOARD_SYSCLK_HZ / 4u == CAN_APB1_HZ, "BXCAN_BTR_1MBIT_42MHZ assumes APB1 = 42 MHz");
+
+/* RAM is tight (16 KiB budget): the link not in use costs nothing. */
+static union {
+    serial_rings_t serial;
+    can_serial_t can;
+} buffers;
+
+static enum { LINK_NOT_STARTED, LINK_ON_SERIAL, LINK_ON_CAN } state;
+static can_driver_t can_driver;
+
+static void enable_irq(unsigned irqn)
+{
+    NVIC_IPR[irqn] = (uint8_t)(IRQ_PRIORITY_SERIAL << 4);  /* the link's frames, like its bytes */
+    NVIC_ISER(irqn / 32u) = 1u << (irqn % 32u);
+}
+
+void CAN1_TX_IRQHandler(void)
+{
+    bxcan_tx_isr();
+}
+
+void CAN1_RX0_IRQHandler(void)
+{
+    bxcan_rx0_isr();
+}
+
+void CAN1_SCE_IRQHandler(void)
+{
+    bxcan_sce_isr();
+}
+
+/* CAN_NODE_ID 0 is "unassigned" in the parameter, CAN_NODE_UNASSIGNED (126) on the bus. */
+static uint8_t stored_node(void)
+{
+    int node = params_get_int(P_CAN_NODE_ID);
+    return node == PARAM_CAN_NODE_UNASSIGNED ? CAN_NODE_UNASSIGNED : (uint8_t)node;
+}
+
+static bool start_can(const clock_tree_t *clocks)
+{
+    if (!clocks->pll_locked || clocks->apb1_hz != CAN_APB1_HZ) {
+        return false;  /* on the 16 MHz HSI 1 Mbit/s cannot be timed (4 quanta per bit) */
+    }
+    RCC->APB1ENR |= RCC_APB1ENR_CAN1;
+    (void)RCC->APB1ENR;  /* the clock is on before the first register access */
+    /* PA11 = CAN1_RX, PA12 = CAN1_TX (AF9); PB8/PB9 carry PWM on a 6-actuator board. */
+    const pin_t rx = {GPIOA, 11, 9};
+    const pin_t tx = {GPIOA, 12, 9};
+    gpio_configure(&rx, PIN_ALTERNATE_PULL_UP);
+    gpio_configure(&tx, PIN_ALTERNATE);
+    uint8_t uid[HAL_UNIQUE_ID_BYTES];
+    hal_unique_id(uid);
+    uint8_t node = stored_node();
+    can_serial_init(&buffers.can, uid, node, CAN_CLASSIC_MAX_DATA, hal_micros());
+    if (!bxcan_init(node, BXCAN_BTR_1MBIT_42MHZ)) {
+        return false;
+    }
+    can_driver = bxcan_driver();
+    enable_irq(CAN1_TX_IRQN);
+    enable_irq(CAN1_RX0_IRQN);
+    enable_irq(CAN1_SCE_IRQN);
+    return true;
+}
+
+void link_port_start(void)
+{
+    const clock_tree_t *clocks = clock_tree();
+    if (params_get_int(P_LINK_PORT) == LINK_PORT_CAN) {
+        if (start_can(clocks)) {
+            state = LINK_ON_CAN;
+            return;
+        }
+        /* The bxCAN stays in initialization mode (off the bus); the USART gets the RAM. */
+        events_post(EVENT_WARNING, "LINK_PORT 1: CAN did not start, link on serial");
+    }
+    serial_init(clocks, &buffers.serial);
+    state = LINK_ON_SERIAL;
+}
+
+/* The host assigned a node id (the sim port does the same, firmware/ports/sim/main.c). */
+static void keep_can_node(uint8_t node)
+{
+    app_t *app = app_instance();
+    bxcan_set_node(node);
+    float value = node == CAN_NODE_UNASSIGNED ? (float)PARAM_CAN_NODE_UNASSIGNED : (float)node;
+    params_set(P_CAN_NODE_ID, value, false);
+    if (controller_outputs_active(&app->controller)) {
+        /* A flash write stalls the CPU (sector erase): never while the outputs are driven. */
+        events_post(EVENT_WARNING, "CAN node id %u in use, not saved: armed", (unsigned)node);
+        return;
+    }
+    app_save_params(app);
+}
+
+void link_port_poll(void)
+{
+    if (state == LINK_ON_SERIAL) {
+        serial_poll();
+    } else if (state == LINK_ON_CAN) {
+        if (bxcan_poll()) {
+            can_serial_restart_partial(&buffers.can);
+        }
+        uint8_t assigned;
+        if (can_serial_poll(&buffers.can, &can_driver, hal_micros(), &assigned)) {
+            keep_can_node(assigned);
+        }
+    }
+}
+
+size_t hal_serial_read(uint8_t *buf, size_t max)
+{
+    switch (state) {
+    case LINK_ON_SERIAL: return serial_read(buf, max);
+    case LINK_ON_CAN: return can_serial_read(&buffers.can, buf, max);
+    default: return 0;
+    }
+}
+
+size_t hal_serial_write(const uint8_t *buf, size_t len)
+{
+    switch (state) {
+    case LINK_ON_SERIAL: return serial_write(buf, len);
+    case LINK_ON_CAN: return can_serial_write(&buffers.can, buf, len);
+    default: return 0;
+    }
+}
