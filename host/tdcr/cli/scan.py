@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 
-from tdcr import inventory
+from tdcr import inventory, sim
+from tdcr.can import framing, nodes
 from tdcr.cli import targets
+from tdcr.errors import LinkError
 
 
 def register(subparsers) -> None:
@@ -15,7 +17,48 @@ def register(subparsers) -> None:
     parser.add_argument("--robot", help="take the connections from this robot file's [[controllers]]")
     parser.add_argument("--timeout", type=float, default=2.0,
                         help="seconds to wait for a first heartbeat per connection (default 2)")
+    parser.add_argument("--assign", action="store_true",
+                        help="on a CAN bus (can:...:node=all): give every controller without a node id one, "
+                             "kept in its flash")
     parser.set_defaults(func=run)
+
+
+def _is_bus(connection: str) -> bool:
+    return connection.startswith("can:") and connection.endswith(":node=all")
+
+
+def _node_connection(bus: str, node: int) -> str:
+    return bus[: -len("node=all")] + f"node={node}"
+
+
+def _scan_bus(bus: str, assign: bool) -> tuple[list[str], list[str]]:
+    """List the bus's controllers by uid; (connections of those with a node id, problems)."""
+    if assign:
+        found = nodes.assign_nodes(bus)
+        _record_in_sim(bus, found)
+    else:
+        handle = nodes.open_bus(bus)
+        try:
+            found = nodes.scan(handle)
+        finally:
+            handle.close()
+    print(f"{bus}: {len(found)} controller(s) answered")
+    problems = []
+    for uid, node in sorted(found.items()):
+        if node == framing.NODE_UNASSIGNED:
+            print(f"  uid {uid.hex()}  node -  (unassigned)")
+            problems.append(f"controller uid {uid.hex()} on {bus} has no CAN node id: give it one with "
+                            f"`tdcr scan --connect {bus} --assign`, then `tdcr flash`")
+        else:
+            print(f"  uid {uid.hex()}  node {node}")
+    return [_node_connection(bus, n) for n in sorted(found.values()) if n != framing.NODE_UNASSIGNED], problems
+
+
+def _record_in_sim(bus: str, found: dict[bytes, int]) -> None:
+    """On the running sim's bus, note the node ids so every later command reaches them."""
+    state = sim.read_state()
+    if state is not None and state.bus is not None and state.bus.connection == bus:
+        sim.record_can_nodes({uid: 0 if n == framing.NODE_UNASSIGNED else n for uid, n in found.items()})
 
 
 COLUMNS = ("CONNECTION", "ID", "COMP", "SEGMENTS", "ACT", "FIRMWARE", "BOARD", "DIALECT", "STATE", "FAULTS")
@@ -37,7 +80,21 @@ def _row(found: inventory.FoundController) -> tuple[str, ...]:
 
 def run(args: argparse.Namespace) -> int:
     robot = targets.load(args) if args.robot else None
-    connections = targets.connections(robot, args.connect)
+    running = sim.read_state() if not args.connect and sim.running_connections() is not None else None
+    sim_bus = running.bus.connection if running is not None and running.bus is not None else None
+    try:
+        connections = targets.connections(robot, args.connect)
+    except LinkError:
+        if sim_bus is None:
+            raise
+        connections = []  # a CAN sim whose controllers have no node id yet
+    if sim_bus is not None:
+        connections.append(sim_bus)  # the sim's bus: its unassigned controllers too
+    bus_problems: list[str] = []
+    for bus in [c for c in connections if _is_bus(c)]:
+        reachable, problems = _scan_bus(bus, args.assign)
+        bus_problems += problems
+        connections = [c for c in connections if c != bus] + [c for c in reachable if c not in connections]
     with inventory.survey(connections, timeout=args.timeout) as found:
         rows = [COLUMNS] + [_row(c) for c in found.controllers]
         widths = [max(len(row[i]) for row in rows) for i in range(len(COLUMNS))]
@@ -47,9 +104,9 @@ def run(args: argparse.Namespace) -> int:
         for connection in silent:
             print(f"{connection}: no controller answered within {args.timeout:g} s (check cable and "
                   f"power, or `tdcr sim status`)")
-        problems = found.problems()
+        problems = [p.message for p in found.problems()] + bus_problems
         print(f"{len(found.controllers)} controller(s) on {len(connections)} connection(s)"
               + (", no problems" if not problems and not silent else ""))
         for problem in problems:
-            print(f"problem: {problem.message}")
+            print(f"problem: {problem}")
         return 1 if problems or silent else 0
