@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import logging
 import threading
 import time
 
@@ -22,6 +23,10 @@ from pymavlink import mavutil
 
 from tdcr.can import framing
 from tdcr.can.framing import CanFrame, CanId, Reassembler
+
+# python-can's socketcand client warns "Got incomplete message" whenever a TCP read ends inside a
+# frame line, which is ordinary stream behaviour; on stderr it would bury the messages that matter.
+logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
 PREFIX = "can:"
 INTERFACES = ("socketcand", "socketcan", "slcan", "gs_usb")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import select
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Callable, TextIO
 
 import numpy as np
@@ -76,12 +77,15 @@ class JogFeed(Feed):
         self.commanded = np.asarray(start_cables, dtype=float)  # end of the newest move
         self.target_tip = model.tip_from_cables(self.commanded)
         self.target_cables = self.commanded.copy()
+        self.wanted_tip = self.target_tip.copy()  # where the keys point; the planner follows
         # Solve once before streaming starts: the first solve builds the IK seed table, which
         # would otherwise stall the setpoint stream at the first key press.
         model.solve(self.target_tip, near_cables=self.commanded)
         self.messages = ["ready"]
         self.quit = False
         self._move: Trajectory | None = None
+        self._planner = ThreadPoolExecutor(max_workers=1, thread_name_prefix="jog-planner")
+        self._planning: Future | None = None  # the next move, being planned
         self._move_start = 0.0
         self._measured: np.ndarray | None = None
         self._last_frame = ""
@@ -89,23 +93,45 @@ class JogFeed(Feed):
         self._tty = hasattr(out, "isatty") and out.isatty()
 
     # -- feed --------------------------------------------------------------------------------
+    # Keys only move `wanted_tip`. Solving IK for it and planning the move (a line takes many IK
+    # solves) run on the planner thread, so the streaming loop that calls sample() and done()
+    # never waits for them and the setpoints stay on time; meanwhile the robot holds its pose.
     def sample(self, robot_time: float):
         if self._move is not None and robot_time - self._move_start >= self._move.duration:
             self.commanded = self._move.end
             self._move = None
-        if self._move is None and not np.allclose(self.target_cables, self.commanded, atol=1e-7):
-            self._start_move(robot_time)
+        if self._move is None:
+            if self._planning is None and not np.array_equal(self.wanted_tip, self.target_tip):
+                self._planning = self._planner.submit(self._plan, self.commanded.copy(),
+                                                      self.target_cables.copy(), self.wanted_tip.copy())
+            if self._planning is not None and self._planning.done():
+                planned, self._planning = self._planning.result(), None
+                if planned is not None:
+                    self._move = planned
+                    self._move_start = robot_time
         if self._move is None:
             return self.commanded, np.zeros_like(self.commanded)
         return self._move.sample(robot_time - self._move_start)
 
-    def _start_move(self, robot_time: float) -> None:
+    def _plan(self, start: np.ndarray, near: np.ndarray, tip: np.ndarray) -> Trajectory | None:
+        """The move toward tip, or None (and a message) when it is out of reach (planner thread)."""
+        outcome = self.model.solve(tip, near_cables=near)
+        if not outcome.reachable and outcome.error >= 0.5 * self.step:
+            self.say("unreachable: " + outcome.reason(tip))
+            self.wanted_tip = self.target_tip  # the next key steps from where the robot goes
+            return None
+        if outcome.reachable:
+            self.say("moving to target")
+        else:
+            self.say(f"moving to the nearest reachable point, {outcome.error * 1000:.1f} mm from the step's target")
+        self.target_tip, self.target_cables = outcome.position, outcome.cables
+        if np.array_equal(self.wanted_tip, tip):
+            self.wanted_tip = self.target_tip  # aim where the robot can go, not at the unreachable point
         try:
-            self._move = line_move(self.model, self.commanded, self.target_tip, self.speed_scale)
+            return line_move(self.model, start, self.target_tip, self.speed_scale)
         except MotionError:
             # The straight line leaves the workspace although the target is inside: go in joint space.
-            self._move = joint_move(self.model, self.commanded, self.target_cables, self.speed_scale)
-        self._move_start = robot_time
+            return joint_move(self.model, start, self.target_cables, self.speed_scale)
 
     def done(self, robot_now: float, measured):
         self._measured = measured
@@ -133,21 +159,12 @@ class JogFeed(Feed):
         elif key == "0":
             self.set_target(self.model.tip_from_cables(self.model.home_cables()))
         elif key in KEYS:
-            self.set_target(self.target_tip + self.step * np.array(KEYS[key], dtype=float))
+            self.set_target(self.wanted_tip + self.step * np.array(KEYS[key], dtype=float))
 
     def set_target(self, tip: np.ndarray) -> None:
         """Aim at tip, or at its nearest reachable point when that is less than half a step away (a
         2-DOF segment reaches only a curved surface, so most x/y steps land just off it)."""
-        outcome = self.model.solve(tip, near_cables=self.target_cables)
-        if not outcome.reachable and outcome.error >= 0.5 * self.step:
-            self.say("unreachable: " + outcome.reason(tip))
-            return
-        self.target_tip = outcome.position
-        self.target_cables = outcome.cables
-        if outcome.reachable:
-            self.say("moving to target")
-        else:
-            self.say(f"moving to the nearest reachable point, {outcome.error * 1000:.1f} mm from the step's target")
+        self.wanted_tip = np.asarray(tip, dtype=float)
 
     def say(self, message: str) -> None:
         self.messages.append(message)

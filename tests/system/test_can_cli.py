@@ -1,0 +1,72 @@
+"""A CAN bus of factory-fresh sim controllers set up and jogged with the `tdcr` commands a user types."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+
+ROBOT = str(pathlib.Path(__file__).parent / "three_segments.toml")
+TDCR = [sys.executable, "-m", "tdcr"]
+SCALE = "2"  # the Python bus simulator and python-can share 2 cores with three sims
+
+
+def tdcr(*args: str, stdin: str | None = None, timeout: float = 90.0) -> subprocess.CompletedProcess:
+    return subprocess.run([*TDCR, *args], capture_output=True, text=True, timeout=timeout, input=stdin,
+                          env=dict(os.environ))
+
+
+def ok(*args: str) -> str:
+    result = tdcr(*args)
+    assert result.returncode == 0, f"tdcr {' '.join(args)}:\n{result.stdout}\n{result.stderr}"
+    return result.stdout
+
+
+def tip(status_json: str) -> list[float]:
+    data = json.loads(status_json)
+    assert data["tip"] is not None, data.get("tip_problem")
+    return data["tip"]
+
+
+def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
+    try:
+        ok("sim", "start", "--robot", ROBOT, "--bus", "can", "--unassigned", "--fresh", "--time-scale", SCALE)
+        # Factory-fresh boards have no node id: scan finds them by uid and says what to do.
+        fresh = tdcr("scan")
+        assert fresh.returncode == 1
+        assert fresh.stdout.count("(unassigned)") == 3, fresh.stdout
+        assert "--assign" in fresh.stdout + fresh.stderr
+        # Node ids given; the boards still lack their segment identity, so scan still exits 1.
+        assigned = tdcr("scan", "--assign").stdout
+        assert all(f"node {n}" in assigned for n in (1, 2, 3)), assigned
+        assert assigned.count("SEG_INDEX 255") == 3
+        for segment in (0, 1, 2):
+            ok("flash", "--env", "sim", "--segment", str(segment), "--robot", ROBOT)
+        assert tdcr("scan").returncode == 0
+
+        # A power cycle: node ids and identities come back from each board's flash.
+        ok("sim", "stop")
+        ok("sim", "start", "--robot", ROBOT, "--bus", "can", "--unassigned", "--time-scale", SCALE)
+        after = ok("scan")
+        assert all(f"node {n}" in after for n in (1, 2, 3)) and "unassigned" not in after, after
+
+        ok("home", "--method", "current")
+        before = tip(ok("status", "--json"))
+        # Two steps in +x, then quit: jog reads keys from stdin.
+        jog = subprocess.Popen([*TDCR, "jog", "--arm", "--step", "5"], stdin=subprocess.PIPE,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+        for key in ("d", "d"):
+            time.sleep(1.5)
+            jog.stdin.write(key)
+            jog.stdin.flush()
+        time.sleep(4.0)
+        out, err = jog.communicate("q", timeout=30)
+        assert jog.returncode == 0, f"{out}\n{err}"
+        moved = tip(ok("status", "--json"))
+        # Two 5 mm steps in +x, each onto the nearest reachable point of the workspace.
+        assert moved[0] - before[0] > 0.005, (before, moved)
+    finally:
+        tdcr("sim", "stop")
