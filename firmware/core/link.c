@@ -181,6 +181,16 @@ static float cable_m(const controller_t *c, uint8_t i, float position_mm)
     return actuator_cable_from_position(&c->actuators[i].config, position_mm) * 1e-3f;
 }
 
+/* Robot-wide index of a local segment; an unassigned board reports every segment as
+ * unassigned (255), so a fresh 6-actuator board never claims segment 0 with its second one. */
+static uint8_t robot_segment(const controller_t *c, uint8_t segment)
+{
+    if (c->settings.segment_base == PARAM_UNASSIGNED) {
+        return PARAM_UNASSIGNED;
+    }
+    return (uint8_t)(c->settings.segment_base + segment);
+}
+
 static void send_cable_state(app_t *app, uint8_t segment)
 {
     const controller_t *c = &app->controller;
@@ -201,7 +211,7 @@ static void send_cable_state(app_t *app, uint8_t segment)
     mavlink_msg_tdcr_cable_state_pack_chan(
         app->link.sysid, app->link.compid, MAVLINK_COMM_0, &msg, app->now_us, length, setpoint,
         velocity, counts, controller_fault_flags(c), c->setpoint_seq[segment], pwm,
-        (uint8_t)(c->settings.segment_base + segment), (uint8_t)c->state,
+        robot_segment(c, segment), (uint8_t)c->state,
         setpoint_queue_depth(&c->queues[segment]));
     queue_frame(&app->link, &msg, false);
 }
@@ -253,7 +263,7 @@ static bool send_segment_info(app_t *app, uint8_t segment)
         app->link.sysid, app->link.compid, MAVLINK_COMM_0, &msg, uid, FIRMWARE_VERSION_WORD,
         TDCR_DIALECT_HASH, params_get(param_seg(segment, P_SEG1_LENGTH)) * 1e-3f,
         params_get(param_seg(segment, P_SEG1_RADIUS)) * 1e-3f, angle, length_min, length_max,
-        speed_max * 1e-3f, (uint8_t)(c->settings.segment_base + segment), c->segment_count,
+        speed_max * 1e-3f, robot_segment(c, segment), c->segment_count,
         c->settings.actuator_count, (uint8_t)params_get_int(param_seg(segment, P_SEG1_SECTIONS)),
         (uint8_t)(BUILD_FLAG_TEST | BUILD_FLAG_SIM), board);
     return queue_frame(&app->link, &msg, true);

@@ -54,7 +54,7 @@ class FoundController:
 
     @property
     def segment_numbers(self) -> tuple[int, ...]:
-        """The robot segments it drives; () while unassigned (its reports then carry 255 + k)."""
+        """The robot segments it drives; () while unassigned (its reports then say 255)."""
         if self.unassigned or not self.segments:
             return ()
         return tuple(info.segment for info in self.segments)

@@ -71,6 +71,12 @@ def test_dialect_mismatch_names_segment_board_and_remedy(fakes, link_to):
     assert len(link_to(good, bad, check_dialects=False).controllers) == 2
 
 
+def test_an_unassigned_controller_cannot_be_driven_and_the_error_says_how_to_fix_it(fakes, link_to):
+    fresh = fakes(index=0, segments=(255,))
+    with pytest.raises(LinkError, match=r"unassigned .*tdcr flash --segment N"):
+        link_to(fresh)
+
+
 def test_no_controller_is_a_clear_error():
     silent = FakeController()
     silent.silent = True

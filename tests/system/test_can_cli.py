@@ -58,12 +58,16 @@ def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
         # Two steps in +x, then quit: jog reads keys from stdin.
         jog = subprocess.Popen([*TDCR, "jog", "--arm", "--step", "5"], stdin=subprocess.PIPE,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
-        for key in ("d", "d"):
-            time.sleep(1.5)
-            jog.stdin.write(key)
-            jog.stdin.flush()
-        time.sleep(4.0)
-        out, err = jog.communicate("q", timeout=30)
+        try:
+            for key in ("d", "d"):
+                time.sleep(1.5)
+                jog.stdin.write(key)
+                jog.stdin.flush()
+            time.sleep(4.0)
+            jog.stdin.write("q")
+        except BrokenPipeError:
+            pass  # jog ended early: its stderr below says why
+        out, err = jog.communicate(timeout=30)
         assert jog.returncode == 0, f"{out}\n{err}"
         moved = tip(ok("status", "--json"))
         # Two 5 mm steps in +x, each onto the nearest reachable point of the workspace.

@@ -23,6 +23,7 @@ MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MSG_ID_HEARTBEAT = 0
 
+UNASSIGNED_SEGMENT = 255  # what a board without SEG_INDEX reports for its segments
 SETPOINT_FLAG_VELOCITY_VALID = 1
 SETPOINT_FLAG_CLEAR_QUEUE = 2
 
@@ -319,6 +320,10 @@ def _check_unique(controllers: list[Controller]) -> None:
                             f"another identity with `tdcr flash --segment N`")
         seen_component[key] = controller
         for info in controller.segments:
+            if info.segment == UNASSIGNED_SEGMENT:
+                raise LinkError(f"{controller.name} on {controller.channel.connection} is unassigned "
+                                f"(factory-fresh, SEG_INDEX 255): give it its identity with "
+                                f"`tdcr flash --segment N` (`tdcr scan` lists every board)")
             if info.segment in seen_segment:
                 other = seen_segment[info.segment]
                 raise LinkError(f"segment {info.segment} is claimed by {other.name} on "

@@ -338,6 +338,28 @@ static void test_controller_status_reports_loop_timing(void)
     TEST_ASSERT_EQUAL_INT(TDCR_RESET_CAUSE_POWER_ON, mavlink_msg_tdcr_controller_status_get_reset_cause(st));
 }
 
+static void test_unassigned_six_actuator_board_claims_no_segment(void)
+{
+    set_param("ACT_COUNT", 6);
+    TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_PREFLIGHT_STORAGE, PARAM_WRITE_PERSISTENT, 0));
+    clear_received();
+    TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, 0));
+    run_ms(400);   /* the reboot, then the boot-time SEGMENT_INFO of both segments */
+    TEST_ASSERT_EQUAL_INT(2, app_instance()->controller.segment_count);
+    int infos = 0, states = 0;
+    for (int i = 0; i < received_count; i++) {
+        if (received[i].msgid == MAVLINK_MSG_ID_TDCR_SEGMENT_INFO) {
+            TEST_ASSERT_EQUAL_INT(255, mavlink_msg_tdcr_segment_info_get_segment(&received[i]));
+            infos++;
+        } else if (received[i].msgid == MAVLINK_MSG_ID_TDCR_CABLE_STATE) {
+            TEST_ASSERT_EQUAL_INT(255, mavlink_msg_tdcr_cable_state_get_segment(&received[i]));
+            states++;
+        }
+    }
+    TEST_ASSERT_TRUE(infos >= 2);   /* one per segment after the reboot */
+    TEST_ASSERT_TRUE(states > 0);
+}
+
 static void test_save_reboot_restores_parameters_and_actuator_count(void)
 {
     set_param("ACT_COUNT", 6);
@@ -463,6 +485,7 @@ int main(void)
     RUN_TEST(test_message_interval_sets_telemetry_rate_and_can_turn_it_off);
     RUN_TEST(test_controller_status_reports_loop_timing);
     RUN_TEST(test_save_reboot_restores_parameters_and_actuator_count);
+    RUN_TEST(test_unassigned_six_actuator_board_claims_no_segment);
     RUN_TEST(test_storage_reset_keeps_identity_but_restores_defaults);
     RUN_TEST(test_corrupt_store_boots_with_defaults_fault_and_message);
     RUN_TEST(test_failed_save_is_reported);
