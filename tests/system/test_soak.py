@@ -19,7 +19,7 @@ def rss_kib(pid: int) -> int:
 
 
 def test_sim_clock_keeps_its_rate_and_memory_stays_flat(start_sim):
-    state = start_sim("prototype", time_scale=SCALE)
+    state = start_sim("prototype", time_scale=SCALE, assign=True)
     pid = state.controllers[0].pid
     with connect(state) as link:
         clock = link.controllers[0].clock
