@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 
+from tdcr import sim
+
 ROBOT = str(pathlib.Path(__file__).parent / "three_segments.toml")
 TDCR = [sys.executable, "-m", "tdcr"]
 SCALE = "2"  # the Python bus simulator and python-can share 2 cores with three sims
@@ -72,5 +74,35 @@ def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
         moved = tip(ok("status", "--json"))
         # Two 5 mm steps in +x, each onto the nearest reachable point of the workspace.
         assert moved[0] - before[0] > 0.005, (before, moved)
+    finally:
+        tdcr("sim", "stop")
+
+
+def test_flashing_a_board_on_a_can_bus_gives_it_a_node_id_then_its_identity(sim_binary, sim_dir, tmp_path):
+    """`tdcr flash --connect <bus>` as for a real board: upload (a stand-in pio here, the upload
+    itself cannot run), then the new board, the only one without a node id, gets one and is
+    provisioned over MAVLink on the bus."""
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "platformio.ini").write_text("[platformio]\nsrc_dir = firmware\n\n[env:nucleo_f446re]\n"
+                                            "platform = ststm32\nboard = nucleo_f446re\n")
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    calls = tmp_path / "pio_calls.txt"
+    pio = bin_dir / "pio"
+    pio.write_text(f"#!/bin/sh\necho \"$@\" >> {calls}\n")
+    pio.chmod(0o755)
+    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    try:
+        ok("sim", "start", "--robot", "prototype", "--bus", "can", "--unassigned", "--fresh", "--time-scale", SCALE)
+        bus = sim.read_state().bus.connection
+        flashed = subprocess.run([*TDCR, "flash", "--segment", "0", "--robot", "prototype", "--env", "nucleo_f446re",
+                                  "--project-dir", str(project), "--connect", bus],
+                                 capture_output=True, text=True, timeout=120, env=env)
+        assert flashed.returncode == 0, flashed.stdout + flashed.stderr
+        assert "-e nucleo_f446re -t upload" in calls.read_text()
+        assert "CAN node id 1" in flashed.stdout
+        listing = ok("scan", "--connect", bus)
+        assert "node 1" in listing and "no problems" in listing, listing
     finally:
         tdcr("sim", "stop")

@@ -31,6 +31,16 @@ def bus_connection(connection: str) -> str:
     return ":".join(fields + ["node=all"])
 
 
+def is_bus_connection(connection: str) -> bool:
+    """A connection that hears the whole bus (node=all) rather than one controller."""
+    return connection.startswith("can:") and connection.endswith(":node=all")
+
+
+def node_connection(connection: str, node: int) -> str:
+    """The connection that reaches controller `node` on the bus of `connection`."""
+    return bus_connection(connection)[: -len("node=all")] + f"node={node}"
+
+
 def open_bus(connection: str) -> mavcan:
     try:
         return mavcan(bus_connection(connection))

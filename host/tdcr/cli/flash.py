@@ -13,6 +13,7 @@ import sys
 from dataclasses import dataclass, field
 
 from tdcr import inventory, provision, sim
+from tdcr.can import framing, nodes
 from tdcr.cli import targets
 from tdcr.errors import LinkError, TdcrError, UsageError
 from tdcr.robot import ControllerConfig, Robot
@@ -213,9 +214,35 @@ def run(args: argparse.Namespace) -> int:
                          f"--connect CONN (e.g. /dev/ttyACM0,115200) or `connection = ...` in the "
                          f"[[controllers]] table of {robot.source}")
     run_commands(commands)
+    if nodes.is_bus_connection(connection):
+        connection = board_on_can_bus(connection)
     provision_board(connection, robot, config, args.timeout, allow_reboot=True)
     print(f"segment {args.segment}: controller {config.index} flashed ({env}) and provisioned")
     return 0
+
+
+def board_on_can_bus(bus: str) -> str:
+    """The connection of the board just flashed on a CAN bus: it is the one without a node id,
+    which gets the lowest free one (kept in its flash) so it can be provisioned over MAVLink."""
+    handle = nodes.open_bus(bus)
+    try:
+        found = nodes.scan(handle)
+    finally:
+        handle.close()
+    fresh = [uid for uid, node in found.items() if node == framing.NODE_UNASSIGNED]
+    if len(fresh) > 1:
+        raise FlashError(f"{len(fresh)} boards without a CAN node id on {bus} ({', '.join(u.hex() for u in fresh)}): "
+                         f"flash with only one of them new on the bus, or give ids with "
+                         f"`tdcr scan --connect {bus} --assign` and pass --connect {bus.replace('node=all', 'node=N')}")
+    if not fresh:
+        if len(found) == 1:  # reflashing a board that kept its node id
+            return nodes.node_connection(bus, next(iter(found.values())))
+        raise FlashError(f"every board on {bus} already has a node id, so which one was flashed is unknown: "
+                         f"pass its own connection, e.g. --connect {bus.replace('node=all', 'node=N')} "
+                         f"(`tdcr scan --connect {bus}` lists them)")
+    node = nodes.assign_nodes(bus)[fresh[0]]
+    print(f"gave the new board (uid {fresh[0].hex()}) CAN node id {node}")
+    return nodes.node_connection(bus, node)
 
 
 def _flash_sim(args, robot: Robot, config: ControllerConfig, project: pathlib.Path, pio: str | None) -> int:

@@ -23,14 +23,6 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def _is_bus(connection: str) -> bool:
-    return connection.startswith("can:") and connection.endswith(":node=all")
-
-
-def _node_connection(bus: str, node: int) -> str:
-    return bus[: -len("node=all")] + f"node={node}"
-
-
 def _scan_bus(bus: str, assign: bool) -> tuple[list[str], list[str]]:
     """List the bus's controllers by uid; (connections of those with a node id, problems)."""
     if assign:
@@ -51,7 +43,7 @@ def _scan_bus(bus: str, assign: bool) -> tuple[list[str], list[str]]:
                             f"`tdcr scan --connect {bus} --assign`, then `tdcr flash`")
         else:
             print(f"  uid {uid.hex()}  node {node}")
-    return [_node_connection(bus, n) for n in sorted(found.values()) if n != framing.NODE_UNASSIGNED], problems
+    return [nodes.node_connection(bus, n) for n in sorted(found.values()) if n != framing.NODE_UNASSIGNED], problems
 
 
 def _record_in_sim(bus: str, found: dict[bytes, int]) -> None:
@@ -91,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     if sim_bus is not None:
         connections.append(sim_bus)  # the sim's bus: its unassigned controllers too
     bus_problems: list[str] = []
-    for bus in [c for c in connections if _is_bus(c)]:
+    for bus in [c for c in connections if nodes.is_bus_connection(c)]:
         reachable, problems = _scan_bus(bus, args.assign)
         bus_problems += problems
         connections = [c for c in connections if c != bus] + [c for c in reachable if c not in connections]
