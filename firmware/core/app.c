@@ -3,6 +3,7 @@
 
 #include <string.h>
 
+#include "core/can_transport.h"
 #include "core/events.h"
 #include "core/param_store.h"
 #include "core/params.h"
@@ -240,4 +241,15 @@ void app_request_reboot(app_t *app)
 void app_test_hang(app_t *app)
 {
     app->hung = true;
+}
+
+void app_keep_can_node(app_t *app, uint8_t node)
+{
+    float value = node == CAN_NODE_UNASSIGNED ? (float)PARAM_CAN_NODE_UNASSIGNED : (float)node;
+    params_set(P_CAN_NODE_ID, value, false);
+    if (controller_outputs_active(&app->controller)) {
+        events_post(EVENT_WARNING, "CAN node id %u in use, not saved: armed", (unsigned)node);
+        return;
+    }
+    app_save_params(app);
 }

@@ -74,4 +74,8 @@ bool app_reset_params(app_t *app, bool keep_identity);
 void app_request_reboot(app_t *app);
 void app_test_hang(app_t *app);
 
+/* The host assigned this controller a CAN node id: keep it as CAN_NODE_ID, saved to flash
+ * unless the outputs are driven (a sector erase stalls a real MCU for milliseconds). */
+void app_keep_can_node(app_t *app, uint8_t node);
+
 #endif /* TDCR_CORE_APP_H */

@@ -71,6 +71,7 @@ def test_scan_and_parameters_of_a_fresh_board(qemu, capsys):
 
 
 def test_clock_runs_at_wall_time_and_never_steps_back(qemu):
+    provision_as_segment_0(qemu)  # a fresh board is refused by the link until it has an identity
     with RobotLink.connect([qemu.connection], timeout=5.0) as link:
         first = status_of(link)
         t0 = time.monotonic()
@@ -117,9 +118,11 @@ def test_provision_reboot_home_arm_and_move(qemu, capsys):
 
 
 def test_hung_loop_is_reset_by_the_watchdog_stand_in(qemu):
+    provision_as_segment_0(qemu)  # a fresh board is refused by the link until it has an identity
     with RobotLink.connect([qemu.connection], timeout=5.0) as link:
         controller = link.controllers[0]
-        assert status_of(link).reset_cause == protocol.TDCR_RESET_CAUSE_POWER_ON
+        # Provisioning rebooted it by command: a software reset, not yet the watchdog's.
+        assert status_of(link).reset_cause == protocol.TDCR_RESET_CAUSE_SOFTWARE
         booted_at = link.telemetry.statuses[controller.component_id].time_usec
         controller.commands.send(protocol.MAV_CMD_TDCR_TEST_HANG, [TEST_HANG_MAGIC])
         hung_at = time.monotonic()

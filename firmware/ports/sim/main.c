@@ -59,20 +59,6 @@ static bool parse_double(const char *text, const char *name, double min, double 
     return true;
 }
 
-/* The host assigned a CAN node id: store it as CAN_NODE_ID so it survives a reboot. */
-static void keep_can_node(uint8_t node)
-{
-    app_t *app = app_instance();
-    float value = node == CAN_NODE_UNASSIGNED ? (float)PARAM_CAN_NODE_UNASSIGNED : (float)node;
-    params_set(P_CAN_NODE_ID, value, false);
-    if (controller_outputs_active(&app->controller)) {
-        /* A flash write stalls a real MCU: never while the outputs are driven. */
-        events_post(EVENT_WARNING, "CAN node id %u in use, not saved: armed", (unsigned)node);
-        return;
-    }
-    app_save_params(app);
-}
-
 int main(int argc, char **argv)
 {
     static const struct option options[] = {
@@ -141,7 +127,7 @@ int main(int argc, char **argv)
          * syscalls would cost a quarter of a core per controller at real time. */
         uint8_t assigned;
         if (sim_board_service_link(&assigned)) {
-            keep_can_node(assigned);
+            app_keep_can_node(app_instance(), assigned);
         }
         for (unsigned step = 0; step < SIM_STEPS_PER_SLICE; step++) {
             app_poll();

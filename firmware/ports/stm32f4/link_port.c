@@ -94,21 +94,6 @@ void link_port_start(void)
     state = LINK_ON_SERIAL;
 }
 
-/* The host assigned a node id (the sim port does the same, firmware/ports/sim/main.c). */
-static void keep_can_node(uint8_t node)
-{
-    app_t *app = app_instance();
-    bxcan_set_node(node);
-    float value = node == CAN_NODE_UNASSIGNED ? (float)PARAM_CAN_NODE_UNASSIGNED : (float)node;
-    params_set(P_CAN_NODE_ID, value, false);
-    if (controller_outputs_active(&app->controller)) {
-        /* A flash write stalls the CPU (sector erase): never while the outputs are driven. */
-        events_post(EVENT_WARNING, "CAN node id %u in use, not saved: armed", (unsigned)node);
-        return;
-    }
-    app_save_params(app);
-}
-
 void link_port_poll(void)
 {
     if (state == LINK_ON_SERIAL) {
@@ -119,7 +104,8 @@ void link_port_poll(void)
         }
         uint8_t assigned;
         if (can_serial_poll(&buffers.can, &can_driver, hal_micros(), &assigned)) {
-            keep_can_node(assigned);
+            bxcan_set_node(assigned);
+            app_keep_can_node(app_instance(), assigned);
         }
     }
 }

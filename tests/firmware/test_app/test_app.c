@@ -3,6 +3,7 @@
 #include <unity.h>
 
 #include "core/app.h"
+#include "core/can_transport.h"
 #include "core/params.h"
 #include "ports/native/hal_native.h"
 
@@ -105,6 +106,17 @@ static void test_hung_loop_stops_feeding_the_watchdog(void)
     TEST_ASSERT_EQUAL_UINT32(kicks, fake_watchdog_kicks());
 }
 
+static void test_an_assigned_can_node_id_is_kept_in_flash(void)
+{
+    app_keep_can_node(app_instance(), 7);
+    TEST_ASSERT_EQUAL_INT(7, params_get_int(P_CAN_NODE_ID));
+    params_reset_defaults(false);                        /* forget it in RAM ... */
+    TEST_ASSERT_TRUE(app_reload_params(app_instance())); /* ... and read it back from flash */
+    TEST_ASSERT_EQUAL_INT(7, params_get_int(P_CAN_NODE_ID));
+    app_keep_can_node(app_instance(), CAN_NODE_UNASSIGNED);
+    TEST_ASSERT_EQUAL_INT(PARAM_CAN_NODE_UNASSIGNED, params_get_int(P_CAN_NODE_ID));
+}
+
 static void test_outputs_are_zero_after_boot(void)
 {
     poll_every_us(1000, 100000);
@@ -126,6 +138,7 @@ int main(void)
     RUN_TEST(test_worst_tick_time_is_measured);
     RUN_TEST(test_hardware_watchdog_reset_is_reported_as_fault);
     RUN_TEST(test_hung_loop_stops_feeding_the_watchdog);
+    RUN_TEST(test_an_assigned_can_node_id_is_kept_in_flash);
     RUN_TEST(test_outputs_are_zero_after_boot);
     return UNITY_END();
 }
