@@ -19,7 +19,6 @@ from tdcr.errors import TdcrError
 REPO = pathlib.Path(__file__).resolve().parents[2]
 SIM_ENV = "sim"
 FIRST_PORT = 14561  # one UDP port per controller, counting up; ports in use are skipped
-MAV_COMP_ID_USER1 = 25
 CAN_CHANNEL = "vcan0"  # the bus simulator serves any channel name; this one reads like Linux's
 CAN_BITRATE = 1_000_000
 SIM_UID_PREFIX = b"TDCRSIM\0"  # hal_unique_id() of the sim port: this + the controller index
