@@ -13,7 +13,9 @@ from tdcr import sim
 
 ROBOT = str(pathlib.Path(__file__).parent / "three_segments.toml")
 TDCR = [sys.executable, "-m", "tdcr"]
-SCALE = "2"  # the Python bus simulator and python-can share 2 cores with three sims
+# Real time: the Python bus simulator and python-can share 2 cores with three sims, and the
+# setpoints' 200 ms watchdog and 500 ms lateness limit are on the robot's clock.
+SCALE = "1"
 
 
 def tdcr(*args: str, stdin: str | None = None, timeout: float = 90.0) -> subprocess.CompletedProcess:
