@@ -10,6 +10,7 @@ BUILD   := build
 # PlatformIO: by default a project-local core prepared by tools/pio_offline.py, so builds work
 # without the PlatformIO registry (here, CI, air-gapped labs). `make PIO_ONLINE=1 ...` uses
 # your normal PlatformIO core and the real registry, platforms and Unity instead.
+export PIO_ONLINE  # tdcr itself builds the sim (tdcr sim start, tdcr flash) and must choose alike
 ifeq ($(PIO_ONLINE),1)
 PIO_ENV :=
 PIO_PREP :=
@@ -93,6 +94,7 @@ test-fuzz: $(STAMP) protocol
 	tests/fuzz/run.sh 20
 
 bench: $(STAMP) protocol
+	@$(PYTHON) tools/check_deps.py --require bench
 	$(VPY) bench/run.py
 
 clean:
