@@ -5,13 +5,11 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_c_transport_matches_golden_vectors(tmp_path):
+    assert shutil.which("gcc"), "gcc is needed to check the C side (apt-get install -y gcc)"
     header_dir = REPO / "build" / "can_vectors"
     subprocess.run([sys.executable, str(REPO / "tools" / "can_vectors.py"), "--c-header",
                     str(header_dir / "can_vectors.h")], check=True)

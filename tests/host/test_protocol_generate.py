@@ -128,8 +128,8 @@ def test_docs_check_notices_a_change(tmp_path):
     assert doc.read_text() == (REPO / "docs" / "protocol.md").read_text()  # hand-written parts kept
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
 def test_generated_c_compiles_warning_free_with_the_firmware_flags(built, tmp_path):
+    assert shutil.which("gcc"), "gcc is needed to compile the generated C (apt-get install -y gcc)"
     out, _ = built
     src = tmp_path / "use.c"
     src.write_text('#include "tdcr/mavlink.h"\n#include "tdcr_dialect.h"\n#include "tdcr_vectors.h"\n'
