@@ -9,7 +9,10 @@ import subprocess
 import sys
 import time
 
+from tdcr import robot as robot_description
 from tdcr import sim
+from tdcr.kinematics import Arc
+from tdcr.motion import KinematicModel
 
 ROBOT = str(pathlib.Path(__file__).parent / "three_segments.toml")
 TDCR = [sys.executable, "-m", "tdcr"]
@@ -58,6 +61,12 @@ def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
         assert all(f"node {n}" in after for n in (1, 2, 3)) and "unassigned" not in after, after
 
         ok("home", "--method", "current")
+        # Jog from a bent pose: from exactly straight, the 3-segment IK needs ~0.3 s of CPU for
+        # a sideways step, which on 2 cores starves the Python bus simulator (real buses are not
+        # starved by the host; see the closing note of issue 8).
+        model = KinematicModel(robot_description.load_robot(ROBOT))
+        bent = model.tip_from_cables(model.cables_from_arcs([Arc(0.22, 1.0, 0.3)] * 3))
+        ok("move", "--position", ",".join(f"{v:.6f}" for v in bent), "--arm")
         before = tip(ok("status", "--json"))
         # Two steps in +x, then quit: jog reads keys from stdin.
         jog = subprocess.Popen([*TDCR, "jog", "--arm", "--step", "5"], stdin=subprocess.PIPE,
