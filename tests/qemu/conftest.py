@@ -8,6 +8,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 
 import pytest
@@ -44,33 +45,38 @@ def free_port() -> int:
 class Qemu:
     """One emulated board: its USART1 is a TCP server on 127.0.0.1 that pymavlink connects to.
 
-    -icount shift=auto derives the guest's clock from the instructions it executes (kept near
-    wall time on average): when the host is busy and QEMU gets no CPU, the guest's time stands
-    still with it, instead of a control tick appearing to last as long as the host's stall
-    (which latched LOOP_OVERRUN in about one run in five on a loaded machine without it).
+    The guest runs on the host's clock (no -icount): the controller's clock is then the host's
+    plus an offset, as the host's TIMESYNC fit assumes. With -icount shift=auto the guest's clock
+    lagged while QEMU waited for a CPU and then ran fast to catch up, and setpoints stamped from
+    the fit arrived "in the past" (docs/hardware.md). QEMU's output goes to a file, not a pipe
+    nobody reads: a full pipe would stop the emulator.
     """
 
     def __init__(self, image: pathlib.Path):
         self.port = free_port()
+        self.log = tempfile.TemporaryFile(mode="w+")
         self.connection = f"tcp:127.0.0.1:{self.port}"
         self.process = subprocess.Popen(
-            ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none", "-icount", "shift=auto",
+            ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
              "-serial", f"tcp:127.0.0.1:{self.port},server,nowait", "-kernel", str(image)],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
         self._wait_listening()
 
     def _wait_listening(self) -> None:
         deadline = time.monotonic() + BOOT_TIMEOUT_S
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
-                raise RuntimeError(f"qemu-system-arm exited with {self.process.returncode}: "
-                                   f"{self.process.stdout.read()}")
+                raise RuntimeError(f"qemu-system-arm exited with {self.process.returncode}: {self.output()}")
             try:
                 socket.create_connection(("127.0.0.1", self.port), timeout=0.2).close()
                 return
             except OSError:
                 time.sleep(0.05)
         raise RuntimeError(f"qemu-system-arm did not open 127.0.0.1:{self.port}")
+
+    def output(self) -> str:
+        self.log.seek(0)
+        return self.log.read()
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -80,6 +86,7 @@ class Qemu:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+        self.log.close()
 
 
 @pytest.fixture

@@ -61,7 +61,7 @@ def test_scan_and_parameters_of_a_fresh_board(qemu, capsys):
     code, out, err = tdcr(qemu, capsys, "param get", "ACT_COUNT", "LOOP_RATE_HZ", "LOOP_OVR_US")
     assert code == 0, err
     values = dict(line.split() for line in out.strip().splitlines())
-    assert values == {"ACT_COUNT": "3", "LOOP_RATE_HZ": "1000", "LOOP_OVR_US": "50000"}
+    assert values == {"ACT_COUNT": "3", "LOOP_RATE_HZ": "1000", "LOOP_OVR_US": "250000"}
 
     code, out, err = tdcr(qemu, capsys, "param list")
     assert code == 0, err

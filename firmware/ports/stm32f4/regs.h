@@ -73,6 +73,7 @@ typedef struct {
 #define RCC_APB1ENR_TIM3 (1u << 1)
 #define RCC_APB1ENR_TIM4 (1u << 2)
 #define RCC_APB1ENR_TIM5 (1u << 3)
+#define RCC_APB1ENR_TIM7 (1u << 5)
 #define RCC_APB1ENR_TIM12 (1u << 6)
 #define RCC_APB1ENR_TIM13 (1u << 7)
 #define RCC_APB1ENR_TIM14 (1u << 8)
@@ -149,6 +150,7 @@ typedef struct {
 #define CAN1_TX_IRQN 19
 #define CAN1_RX0_IRQN 20
 #define CAN1_SCE_IRQN 22
+#define TIM7_IRQN 55
 
 /* ---- General-purpose and advanced timers (one layout; absent registers read 0) ---- */
 
@@ -162,6 +164,7 @@ typedef struct {
 #define TIM3 ((tim_regs_t *)0x40000400u)
 #define TIM4 ((tim_regs_t *)0x40000800u)
 #define TIM5 ((tim_regs_t *)0x40000C00u)
+#define TIM7 ((tim_regs_t *)0x40001400u)
 #define TIM8 ((tim_regs_t *)0x40010400u)
 #define TIM10 ((tim_regs_t *)0x40014400u)
 #define TIM11 ((tim_regs_t *)0x40014800u)
@@ -169,9 +172,12 @@ typedef struct {
 #define TIM13 ((tim_regs_t *)0x40001C00u)
 #define TIM14 ((tim_regs_t *)0x40002000u)
 #define TIM_CR1_CEN (1u << 0)
+#define TIM_CR1_URS (1u << 2)
+#define TIM_CR1_OPM (1u << 3)
 #define TIM_CR1_ARPE (1u << 7)
 #define TIM_SMCR_SMS_ENCODER_TI1_TI2 (3u << 0)   /* count on both edges of both inputs */
 #define TIM_EGR_UG (1u << 0)
+#define TIM_DIER_UIE (1u << 0)
 #define TIM_BDTR_MOE (1u << 15)
 
 /* ---- Independent watchdog ---- */

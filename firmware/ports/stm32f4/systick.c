@@ -43,13 +43,11 @@ uint32_t systick_millis(void)
  * and VAL wraps before the tick shows), so SysTick cannot give monotonic microseconds there.
  * Its TIM2-5 are computed from the emulator's clock instead (1 GHz timer clock): the QEMU board,
  * which needs no hardware encoder counters, runs TIM5 (32-bit) at 1 MHz as its clock. */
-#define QEMU_TIMER_CLOCK_HZ 1000000000u
-
 void systick_micros_source_init(void)
 {
     RCC->APB1ENR |= RCC_APB1ENR_TIM5;
     TIM5->CR1 = 0;
-    TIM5->PSC = QEMU_TIMER_CLOCK_HZ / 1000000u - 1u;
+    TIM5->PSC = BOARD_EMULATOR_TIMER_HZ / 1000000u - 1u;
     TIM5->ARR = 0xFFFFFFFFu;
     TIM5->EGR = TIM_EGR_UG;
     TIM5->CR1 = TIM_CR1_CEN;
