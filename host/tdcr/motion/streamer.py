@@ -38,6 +38,11 @@ MIN_HOST_LEAD_S = 0.01
 # (crystals, a loaded sim), while a bad refit can speed a step up by at most 25 %. Plans use 95 %
 # of the rated speed and the firmware rejects steps above SP_SPEED_TOL (1.5) times it.
 SLEW = 0.25
+# A move is done when every cable is this close to its end length (m). At the seed's tendon
+# radius (35 mm) a cable error e tilts a 0.22 m segment's tip by about 3 e, so this keeps the tip
+# within a few tenths of a millimetre; the firmware's PID_TOL_MM is 0.05 mm.
+SETTLE_TOLERANCE = 0.0001
+SETTLE_TIMEOUT = 3.0  # robot s past the trajectory's end before a move is reported unsettled
 
 
 @dataclass
@@ -160,7 +165,8 @@ class Streamer:
         raise MotionError(f"cannot stream: {self._fault()}")
 
     def run(self, trajectory: Trajectory, on_progress: Callable[[Progress], None] | None = None,
-            settle_tolerance: float = 0.0005, settle_timeout: float = 3.0) -> StreamResult:
+            settle_tolerance: float = SETTLE_TOLERANCE,
+            settle_timeout: float = SETTLE_TIMEOUT) -> StreamResult:
         """Stream the trajectory, then hold its end until the cables are within settle_tolerance (m)
         or settle_timeout robot seconds pass. Raises MotionError / LinkLostError after stopping the
         robot; raises MotionInterrupted after disarming on Ctrl-C or stop_event."""
