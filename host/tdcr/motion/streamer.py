@@ -15,6 +15,8 @@ controller every other controller is e-stopped. Nothing ever keeps moving withou
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import statistics
 import threading
 import time
@@ -43,6 +45,22 @@ SLEW = 0.25
 # within a few tenths of a millimetre; the firmware's PID_TOL_MM is 0.05 mm.
 SETTLE_TOLERANCE = 0.0001
 SETTLE_TIMEOUT = 3.0  # robot s past the trajectory's end before a move is reported unsettled
+
+
+@contextlib.contextmanager
+def _short_gc_pauses():
+    """Keep the garbage collector's full passes away from what existed before streaming began.
+
+    A full collection stops every thread of the process while it walks every tracked object: in a
+    process holding a few hundred thousand (a long session, a test run) that was measured at
+    0.3-0.44 s, longer than the controllers' 200 ms setpoint watchdog. Frozen objects are skipped
+    by collections; they are handed back to the collector when streaming ends.
+    """
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 @dataclass
@@ -181,7 +199,8 @@ class Streamer:
         self.check_ready()
         started = time.monotonic()
         try:
-            return self._stream(feed, on_progress, started)
+            with _short_gc_pauses():
+                return self._stream(feed, on_progress, started)
         except KeyboardInterrupt:
             problems = self.link.stop_all(estop=False)
             message = "interrupted: every controller was disarmed (the lead screws hold the pose)"
