@@ -135,3 +135,29 @@ def test_hung_loop_is_reset_by_the_watchdog_stand_in(qemu):
         assert time.monotonic() - hung_at < 3.0
         assert status.time_usec < booted_at + 1_000_000 * (time.monotonic() - hung_at)  # clock restarted
         assert status.fault_flags & protocol.TDCR_FAULT_HW_WATCHDOG_RESET
+
+
+def test_can_link_that_cannot_start_falls_back_to_the_serial_port(qemu):
+    # LINK_PORT 1 asks for the host link on CAN. QEMU stubs the bxCAN, so it never leaves
+    # initialization: the board must say so and stay reachable on its USART, not go silent.
+    provision_as_segment_0(qemu)
+    with RobotLink.connect([qemu.connection], timeout=5.0) as link:
+        controller = link.controllers[0]
+        controller.params.set("LINK_PORT", 1)
+        controller.params.save()
+        rebooted_at = time.monotonic()
+        controller.commands.send(protocol.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, [1])
+
+        def fallback_warning():
+            return [e for e in link.telemetry.messages_since(rebooted_at) if "CAN did not start" in e.text]
+
+        warning = wait_for(fallback_warning, 10.0, "the CAN fallback warning after the reboot")[0]
+        assert warning.text == "LINK_PORT 1: CAN did not start, link on serial", warning.text
+        # Still answering on serial, still asking for CAN at the next boot, and not faulted.
+        assert controller.params.get("LINK_PORT").value == 1
+        at_warning = link.telemetry.statuses.get(controller.component_id)
+        status = wait_for(lambda: link.telemetry.statuses.get(controller.component_id) is not at_warning
+                          and link.telemetry.statuses[controller.component_id], 5.0,
+                          "a status sent after the reboot (the warning comes first)")
+        assert status.reset_cause == protocol.TDCR_RESET_CAUSE_SOFTWARE
+        assert status.fault_flags & ~protocol.TDCR_FAULT_NOT_HOMED == 0, status.fault_flags
