@@ -78,9 +78,9 @@ class JogFeed(Feed):
         self.target_tip = model.tip_from_cables(self.commanded)
         self.target_cables = self.commanded.copy()
         self.wanted_tip = self.target_tip.copy()  # where the keys point; the planner follows
-        # Solve once before streaming starts: the first solve builds the IK seed table, which
-        # would otherwise stall the setpoint stream at the first key press.
-        model.solve(self.target_tip, near_cables=self.commanded)
+        # Before streaming starts: the first solve that needs the IK seed table (straight toward
+        # +x is on the workspace's boundary: every warm start misses) would build it then.
+        model.prepare_ik()
         self.messages = ["ready"]
         self.quit = False
         self._move: Trajectory | None = None

@@ -86,6 +86,12 @@ class KinematicModel:
             raise MotionError(f"cable lengths {list(cables)} give no shape: {exc}") from None
         return forward(bends)[:3, 3].copy()
 
+    def prepare_ik(self) -> None:
+        """Build the IK seed table now (about 0.5 s for 3 segments). A solve builds it the first time
+        its warm start misses, e.g. a target on the workspace's boundary: an interactive session
+        would otherwise stall at its first such key press."""
+        self._ik.prepare()
+
     def solve(self, target: Sequence[float], near_cables: Sequence[float] | None = None) -> IKOutcome:
         """Cables placing the tip at target, the shape nearest near_cables (the present one) first."""
         initial = None

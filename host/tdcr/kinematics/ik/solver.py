@@ -61,6 +61,10 @@ class IKSolver:
             self._seeds = SeedTable(self.limits, self.seed_table_size)
         return self._seeds
 
+    def prepare(self) -> None:
+        """Build the seed table now rather than at the first solve whose own guesses all miss."""
+        _ = self.seeds
+
     def _feasible_start(self, q: Sequence[float]) -> list[float]:
         q = list(q)
         if self.limits.feasible(q):
