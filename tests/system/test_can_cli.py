@@ -61,9 +61,10 @@ def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
         assert all(f"node {n}" in after for n in (1, 2, 3)) and "unassigned" not in after, after
 
         ok("home", "--method", "current")
-        # Jog from a bent pose: from exactly straight, the 3-segment IK needs ~0.3 s of CPU for
-        # a sideways step, which on 2 cores starves the Python bus simulator (real buses are not
-        # starved by the host; see the closing note of issue 8).
+        # Jog from a bent pose, where a sideways step is inside the workspace. From exactly
+        # straight it lies on the boundary (straight is the longest tip z), so every IK solve of
+        # the step's line falls back to the seed table (~10 ms each on 3 segments): CPU that the
+        # Python bus simulator needs on 2 cores (a real bus is not starved by the host).
         model = KinematicModel(robot_description.load_robot(ROBOT))
         bent = model.tip_from_cables(model.cables_from_arcs([Arc(0.22, 1.0, 0.3)] * 3))
         ok("move", "--position", ",".join(f"{v:.6f}" for v in bent), "--arm")
