@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import re
 import shutil
 import socket
 import subprocess
@@ -43,7 +44,8 @@ def free_port() -> int:
 
 
 class Qemu:
-    """One emulated board: its USART1 is a TCP server on 127.0.0.1 that pymavlink connects to.
+    """One emulated board: its USART1 is a TCP server on 127.0.0.1, or a pseudo-terminal that the
+    host opens as a serial port ("/dev/pts/N,115200", pyserial's path, as for a USB board).
 
     The guest runs on the host's clock (no -icount): the controller's clock is then the host's
     plus an offset, as the host's TIMESYNC fit assumes. With -icount shift=auto the guest's clock
@@ -52,15 +54,24 @@ class Qemu:
     nobody reads: a full pipe would stop the emulator.
     """
 
-    def __init__(self, image: pathlib.Path):
-        self.port = free_port()
+    def __init__(self, image: pathlib.Path, link: str = "tcp"):
         self.log = tempfile.TemporaryFile(mode="w+")
-        self.connection = f"tcp:127.0.0.1:{self.port}"
+        if link == "tcp":
+            self.port = free_port()
+            serial = f"tcp:127.0.0.1:{self.port},server,nowait"
+        elif link == "pty":
+            serial = "pty"  # a pseudo-terminal: the host's serial-port path, as with a USB board
+        else:
+            raise ValueError(f"unknown QEMU serial link {link!r}")
         self.process = subprocess.Popen(
             ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
-             "-serial", f"tcp:127.0.0.1:{self.port},server,nowait", "-kernel", str(image)],
+             "-serial", serial, "-kernel", str(image)],
             stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
-        self._wait_listening()
+        if link == "tcp":
+            self._wait_listening()
+            self.connection = f"tcp:127.0.0.1:{self.port}"
+        else:
+            self.connection = f"{self._wait_pty()},115200"
 
     def _wait_listening(self) -> None:
         deadline = time.monotonic() + BOOT_TIMEOUT_S
@@ -73,6 +84,18 @@ class Qemu:
             except OSError:
                 time.sleep(0.05)
         raise RuntimeError(f"qemu-system-arm did not open 127.0.0.1:{self.port}")
+
+    def _wait_pty(self) -> str:
+        """The pty QEMU opened: it prints 'char device redirected to /dev/pts/N (label serial0)'."""
+        deadline = time.monotonic() + BOOT_TIMEOUT_S
+        while time.monotonic() < deadline:
+            found = re.search(r"redirected to (/dev/pts/\d+)", self.output())
+            if found:
+                return found.group(1)
+            if self.process.poll() is not None:
+                raise RuntimeError(f"qemu-system-arm exited with {self.process.returncode}: {self.output()}")
+            time.sleep(0.05)
+        raise RuntimeError(f"qemu-system-arm named no pty: {self.output()}")
 
     def output(self) -> str:
         self.log.seek(0)
@@ -92,5 +115,13 @@ class Qemu:
 @pytest.fixture
 def qemu(qemu_image):
     board = Qemu(qemu_image)
+    yield board
+    board.stop()
+
+
+@pytest.fixture(params=["tcp", "pty"])
+def qemu_any_link(request, qemu_image):
+    """The board on a TCP socket, then on a pseudo-terminal (the host's serial-port code)."""
+    board = Qemu(qemu_image, link=request.param)
     yield board
     board.stop()

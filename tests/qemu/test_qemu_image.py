@@ -85,7 +85,8 @@ def test_clock_runs_at_wall_time_and_never_steps_back(qemu):
     assert abs(elapsed_board - elapsed_host) < 1.5, (elapsed_board, elapsed_host)  # 1 Hz status
 
 
-def test_provision_reboot_home_arm_and_move(qemu, capsys):
+def test_provision_reboot_home_arm_and_move(qemu_any_link, capsys):
+    qemu = qemu_any_link
     provision_as_segment_0(qemu)
     with RobotLink.connect([qemu.connection], timeout=5.0) as link:
         controller = link.controllers[0]
