@@ -82,6 +82,7 @@ class FakeController:
         # Test switches.
         self.ack_override: dict[int, int] = {}  # command -> MAV_RESULT to answer instead
         self.drop_commands = 0  # ignore this many COMMAND_LONGs (lost packets)
+        self.drop_identity_requests = 0  # ignore this many requests for TDCR_SEGMENT_INFO
         self.drop_param_sets = 0
         self.silent = False  # sends nothing, answers nothing (a killed controller)
         self.answer_timesync = True
@@ -200,6 +201,10 @@ class FakeController:
         if kind == "COMMAND_LONG" and msg.target_component in (0, self.component):
             if self.drop_commands > 0:
                 self.drop_commands -= 1
+                return
+            if (msg.command == MAV_CMD_REQUEST_MESSAGE and self.drop_identity_requests > 0
+                    and int(msg.param1) == protocol.MAVLINK_MSG_ID_TDCR_SEGMENT_INFO):
+                self.drop_identity_requests -= 1
                 return
             self.commands.append((msg.command, (msg.param1, msg.param2, msg.param3)))
             result = self.ack_override.get(msg.command)

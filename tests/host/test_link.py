@@ -52,6 +52,19 @@ def test_connect_discovers_and_identifies_two_controllers(fakes, link_to):
         link.controller_of(2)
 
 
+def test_identity_requests_keep_coming_for_as_long_as_connect_waits(fakes):
+    # A lossy bus can eat several identity requests in a row; connect asks once a second until
+    # its own timeout is spent, instead of giving up after three.
+    fake = fakes(index=0, segments=(0,))
+    fake.drop_identity_requests = 3
+    with RobotLink.connect([fake.connection], timeout=5.0, sync_clocks=False) as link:
+        assert [s.segment for s in link.controllers[0].segments] == [0]
+    assert fake.drop_identity_requests == 0  # three requests lost, the fourth answered
+    fake.drop_identity_requests = 10
+    with pytest.raises(LinkError, match="sent no TDCR_SEGMENT_INFO"):
+        RobotLink.connect([fake.connection], timeout=2.0, sync_clocks=False)
+
+
 def test_one_controller_driving_two_segments(fakes, link_to):
     link = link_to(fakes(index=0, segments=(0, 1)))
     assert len(link.controllers) == 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -296,7 +297,11 @@ def _controllers_on(channel: Channel, timeout: float) -> list[Controller]:
     if not found:
         raise LinkError(f"no controller heartbeat on {channel.connection} within {timeout:g} s: "
                         f"check the connection string, cable and power (or `tdcr sim status`)")
-    return [Controller(channel, system_id, component_id, read_segment_infos(channel, system_id, component_id))
+    # One request a second for as long as the caller waits: on a lossy bus (CAN) the request, its
+    # ack and the answer span many frames, and losing any one of them loses the try.
+    retries = max(2, math.ceil(timeout) - 1)
+    return [Controller(channel, system_id, component_id,
+                       read_segment_infos(channel, system_id, component_id, timeout=1.0, retries=retries))
             for system_id, component_id in found]
 
 
