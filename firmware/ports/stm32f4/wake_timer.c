@@ -26,13 +26,13 @@ void wake_timer_init(const clock_tree_t *clocks)
 void wake_timer_arm(uint32_t delay_us)
 {
     tim_regs_t *t = BOARD_WAKE_TIMER;
-    if (delay_us < 1u) {
-        delay_us = 1u;
+    if (delay_us < 2u) {
+        delay_us = 2u;   /* ARR 0 would block the counter */
     } else if (delay_us > WAKE_TIMER_MAX_US) {
         delay_us = WAKE_TIMER_MAX_US;
     }
     t->CR1 &= ~TIM_CR1_CEN;
-    t->ARR = delay_us;
+    t->ARR = delay_us - 1u;   /* the update comes when the count passes ARR: ARR + 1 ticks */
     t->EGR = TIM_EGR_UG;   /* counter back to 0 */
     t->SR = 0;
     t->CR1 |= TIM_CR1_CEN;

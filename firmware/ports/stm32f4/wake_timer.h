@@ -15,7 +15,7 @@
  * each sleep instead. */
 void wake_timer_init(const clock_tree_t *clocks);
 
-/* Raise an interrupt delay_us from now (1..WAKE_TIMER_MAX_US, clamped), replacing any earlier one. */
+/* Raise an interrupt delay_us from now (2..WAKE_TIMER_MAX_US, clamped), replacing any earlier one. */
 void wake_timer_arm(uint32_t delay_us);
 
 #endif /* TDCR_STM32F4_WAKE_TIMER_H */
