@@ -67,11 +67,15 @@ class Qemu:
             ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
              "-serial", serial, "-kernel", str(image)],
             stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
-        if link == "tcp":
-            self._wait_listening()
-            self.connection = f"tcp:127.0.0.1:{self.port}"
-        else:
-            self.connection = f"{self._wait_pty()},115200"
+        try:
+            if link == "tcp":
+                self._wait_listening()
+                self.connection = f"tcp:127.0.0.1:{self.port}"
+            else:
+                self.connection = f"{self._wait_pty()},115200"
+        except BaseException:
+            self.stop()  # no emulator left running behind a failed start
+            raise
 
     def _wait_listening(self) -> None:
         deadline = time.monotonic() + BOOT_TIMEOUT_S
