@@ -83,6 +83,8 @@ class FakeController:
         self.ack_override: dict[int, int] = {}  # command -> MAV_RESULT to answer instead
         self.drop_commands = 0  # ignore this many COMMAND_LONGs (lost packets)
         self.drop_identity_requests = 0  # ignore this many requests for TDCR_SEGMENT_INFO
+        self.telemetry_pause_after_home = 0.0  # s without heartbeats or telemetry after a HOME ack
+        self._telemetry_paused_until = 0.0
         self.drop_param_sets = 0
         self.silent = False  # sends nothing, answers nothing (a killed controller)
         self.answer_timesync = True
@@ -161,6 +163,8 @@ class FakeController:
             now = time.monotonic()
             with self._lock:
                 self._step()
+                if now < self._telemetry_paused_until:
+                    continue  # a stalled link: nothing reaches the host for a while
                 if now >= next_beat:
                     next_beat = now + self.heartbeat_period
                     self._send(self._heartbeat())
@@ -212,6 +216,8 @@ class FakeController:
                 result = self._command(msg)
             if msg.target_component == self.component or result != MAV_RESULT_UNSUPPORTED:
                 self._ack(msg.command, result)
+            if msg.command == protocol.MAV_CMD_TDCR_HOME:
+                self._telemetry_paused_until = time.monotonic() + self.telemetry_pause_after_home
             if msg.command == MAV_CMD_REQUEST_MESSAGE and result == MAV_RESULT_ACCEPTED:
                 if int(msg.param1) == protocol.MAVLINK_MSG_ID_TDCR_SEGMENT_INFO:
                     for seg in self.segments.values():

@@ -45,6 +45,22 @@ def test_move_refuses_until_homed_and_armed_and_never_arms_itself(fake, capsys):
     assert fake.state == DISARMED and not fake.setpoints
 
 
+def test_home_waits_for_a_report_from_after_its_command(capsys):
+    # Nothing arrives for 1.5 s after the ack (a stalled link, a busy host): the newest report is
+    # then one from before homing began, DISARMED and not homed. `tdcr home` must wait for one
+    # sent after its command, not take that one for the end of homing.
+    fake = FakeController(home_time=2.0).start()
+    fake.telemetry_pause_after_home = 1.5
+    try:
+        code = tdcr(fake, "home")
+        out = capsys.readouterr()
+        assert code == 0, out.err
+        assert "homed: every controller DISARMED without faults" in out.out
+        assert fake.state == DISARMED and not fake.faults & 256
+    finally:
+        fake.stop()
+
+
 def test_move_reaches_a_reachable_target_and_reports_the_tip_error(fake, capsys):
     assert tdcr(fake, "home") == 0
     target = bent_tip(2.0, 0.5)

@@ -444,11 +444,26 @@ def run_home(args) -> int:
         if args.no_wait:
             return 0
         deadline = time.monotonic() + 600.0
+        acked = time.monotonic()  # every controller has acknowledged: it is homing now
+        seen_homing: set[int] = set()
+
+        def done_homing(controller) -> bool:
+            report = link.report_since(controller, acked)
+            if report is None:
+                return False
+            state, flags = report
+            if state == HOMING:
+                seen_homing.add(controller.component_id)
+                return False
+            # Only reports received after the ack count: when the link stalls, the newest report
+            # is one from before the command (DISARMED, not homed), not the end of homing. Should
+            # such a report still come after the ack (reordered), wait for HOMING or its end.
+            return (controller.component_id in seen_homing or state != DISARMED
+                    or not flags & FAULT_NOT_HOMED)
 
         def finished(_):
-            return all(link.state(c) != HOMING for c in link.controllers) and time.monotonic() > started + 0.2
+            return all(done_homing(c) for c in link.controllers)
 
-        started = time.monotonic()
         while not link.telemetry.wait(finished, 1.0):
             link.check_alive(timeout=3.0)
             if time.monotonic() > deadline:

@@ -192,6 +192,17 @@ class RobotLink:
                 newest, value = cable.received, getattr(cable, field)
         return value
 
+    def report_since(self, controller: Controller, since: float) -> tuple[int, int] | None:
+        """(state, fault flags) from the controller's newest status or cable state received after
+        `since` (host time.monotonic()), or None while none has come."""
+        records = [self.telemetry.statuses.get(controller.component_id)]
+        records += [self.telemetry.cable_states.get(info.segment) for info in controller.segments]
+        fresh = [r for r in records if r is not None and r.received > since]
+        if not fresh:
+            return None
+        newest = max(fresh, key=lambda r: r.received)
+        return newest.state, newest.fault_flags
+
     def lost(self, timeout: float = 3.0, heartbeat_only: bool = True) -> list[Controller]:
         """Controllers silent for more than timeout s (no heartbeat, or no message at all)."""
         now = time.monotonic()
