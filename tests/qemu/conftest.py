@@ -7,6 +7,7 @@ import pathlib
 import re
 import shutil
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -55,7 +56,10 @@ class Qemu:
     """
 
     def __init__(self, image: pathlib.Path, link: str = "tcp"):
+        self.image = image
         self.log = tempfile.TemporaryFile(mode="w+")
+        self._scratch = tempfile.TemporaryDirectory(prefix="tdcr-qemu-")
+        self.monitor_path = os.path.join(self._scratch.name, "monitor.sock")
         if link == "tcp":
             self.port = free_port()
             serial = f"tcp:127.0.0.1:{self.port},server,nowait"
@@ -64,7 +68,8 @@ class Qemu:
         else:
             raise ValueError(f"unknown QEMU serial link {link!r}")
         self.process = subprocess.Popen(
-            ["qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+            ["qemu-system-arm", "-M", "netduinoplus2", "-nographic",
+             "-monitor", f"unix:{self.monitor_path},server,nowait",
              "-serial", serial, "-kernel", str(image)],
             stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
         try:
@@ -101,6 +106,27 @@ class Qemu:
             time.sleep(0.05)
         raise RuntimeError(f"qemu-system-arm named no pty: {self.output()}")
 
+    def read_memory(self, address: int, size: int) -> bytes:
+        """size bytes of the guest's memory at address, through QEMU's monitor (pmemsave)."""
+        dump = os.path.join(self._scratch.name, "memory.bin")
+        with socket.socket(socket.AF_UNIX) as monitor:
+            monitor.settimeout(5.0)
+            monitor.connect(self.monitor_path)
+            _monitor_prompt(monitor)
+            monitor.sendall(f'pmemsave {address:#x} {size} "{dump}"\n'.encode())
+            _monitor_prompt(monitor)
+        with open(dump, "rb") as f:
+            return f.read()
+
+    def stack_use(self) -> tuple[int, int]:
+        """(deepest stack use since the last reset, stack size) in bytes: startup.c paints the
+        stack with STACK_PAINT; the lowest words still holding it were never used."""
+        symbols = elf_symbols(self.image)
+        start, size = symbols["_sstack"], symbols["STACK_BYTES"]
+        words = struct.unpack(f"<{size // 4}I", self.read_memory(start, size))
+        untouched = next((i for i, w in enumerate(words) if w != STACK_PAINT), len(words))
+        return size - 4 * untouched, size
+
     def output(self) -> str:
         self.log.seek(0)
         return self.log.read()
@@ -114,6 +140,32 @@ class Qemu:
                 self.process.kill()
                 self.process.wait()
         self.log.close()
+        self._scratch.cleanup()
+
+
+STACK_PAINT = 0x5354414B  # firmware/ports/stm32f4/startup.c
+
+
+def elf_symbols(image: pathlib.Path) -> dict[str, int]:
+    """Symbol values of the firmware image, from arm-none-eabi-nm (installed with the toolchain)."""
+    nm = subprocess.run(["arm-none-eabi-nm", str(image)], capture_output=True, text=True, check=True)
+    symbols = {}
+    for line in nm.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 3:
+            symbols[parts[2]] = int(parts[0], 16)
+    return symbols
+
+
+def _monitor_prompt(monitor: socket.socket) -> bytes:
+    """Read QEMU's monitor output up to its next prompt."""
+    received = b""
+    while not received.endswith(b"(qemu) "):
+        chunk = monitor.recv(4096)
+        if not chunk:
+            raise RuntimeError(f"QEMU's monitor closed: {received!r}")
+        received += chunk
+    return received
 
 
 @pytest.fixture

@@ -117,6 +117,14 @@ def test_provision_reboot_home_arm_and_move(qemu_any_link, capsys):
     moved_mm = max(abs(a - b) for a, b in zip(lengths_after, lengths_before)) * 1000
     assert moved_mm > 5.0, (lengths_before, lengths_after)
 
+    # Since the reboot: homing, a move, telemetry, parameter traffic and a flash save (below).
+    # The deepest the stack went must leave a quarter of the 4 KiB reservation unused.
+    code, out, err = tdcr(qemu, capsys, "param save", "--no-backup")
+    assert code == 0, err
+    used, size = qemu.stack_use()
+    print(f"stack: {used} of {size} B used at the deepest")
+    assert used <= 0.75 * size, f"stack used {used} of {size} B"
+
 
 def test_hung_loop_is_reset_by_the_watchdog_stand_in(qemu):
     provision_as_segment_0(qemu)  # a fresh board is refused by the link until it has an identity

@@ -7,7 +7,7 @@
 #include "ports/stm32f4/reset.h"
 
 /* Linker script symbols (stm32f4_sections.ld). */
-extern uint32_t _estack;
+extern uint32_t _sstack, _estack;
 extern uint32_t _sidata, _sdata, _edata;   /* .data (and .ramfunc): load address, run range */
 extern uint32_t _sbss, _ebss;
 
@@ -71,6 +71,21 @@ const vector_t vector_table[CORE_EXCEPTIONS + DEVICE_IRQS] = {
 };
 #pragma GCC diagnostic pop
 
+/* Fill the stack below this function's frame with a pattern: the lowest word that no longer
+ * holds it marks how deep the stack ever grew since the reset. A debugger reads it (QEMU's
+ * monitor in tests/qemu), so the 4 KiB reservation is checked against real use. */
+#define STACK_PAINT 0x5354414Bu   /* "STAK" */
+
+static void paint_stack(void)
+{
+    uintptr_t sp;
+    __asm volatile("mov %0, sp" : "=r"(sp));
+    volatile uint32_t *end = (volatile uint32_t *)(sp - 64u);   /* well below this frame */
+    for (volatile uint32_t *p = &_sstack; p < end; p++) {
+        *p = STACK_PAINT;
+    }
+}
+
 void Reset_Handler(void)
 {
     /* Full access to the FPU (CP10/CP11) before any code that may use it. */
@@ -86,6 +101,7 @@ void Reset_Handler(void)
     for (uint32_t *dst = &_sbss; dst < &_ebss;) {
         *dst++ = 0;
     }
+    paint_stack();
     main();
     for (;;) {
     }

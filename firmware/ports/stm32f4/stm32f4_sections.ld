@@ -36,6 +36,7 @@ SECTIONS
     .stack (NOLOAD) :
     {
         . = ALIGN(8);
+        _sstack = .;
         . = . + STACK_BYTES;
         . = ALIGN(8);
         _estack = .;
