@@ -1,5 +1,6 @@
 """Link against fake controllers on UDP loopback: discovery, identity, dialect check, commands, params, loss."""
 
+import re
 import time
 
 import pytest
@@ -206,3 +207,16 @@ def test_stop_all_estops_every_controller_even_if_one_refuses(fakes, link_to):
     assert b.state == 5  # ESTOP
     with pytest.raises(CommandError):
         link.estop()
+
+
+@pytest.mark.parametrize("connection, words", [
+    ("bogus:thing", "unknown connection kind 'bogus:'"),
+    ("tcp:127.0.0.1:abc", "expected tcp:HOST:PORT"),
+    ("udpout:14550", "expected udpout:HOST:PORT"),
+    ("tcp:localhost:70000", "port number 1-65535"),
+    ("/dev/ttyACM0,fast", "baud rate 'fast' is not an integer"),
+    ("/dev/tdcr-no-such-port", "cannot open /dev/tdcr-no-such-port"),
+])
+def test_a_bad_connection_string_is_named_with_the_forms_that_work(connection, words):
+    with pytest.raises(LinkError, match=re.escape(words)):
+        RobotLink.connect([connection], timeout=0.5)

@@ -19,7 +19,24 @@ DEFAULT_BAUD = 115200
 _CAN_PREFIX = "can:"  # MAVLink over CAN (docs/can.md): tdcr.can.link, which mavutil does not know
 
 
+CONNECTION_FORMS = ("tcp:HOST:PORT, udpout:HOST:PORT, udpin:HOST:PORT, can:... (docs/can.md) "
+                    "or a serial port PORT[,BAUD] such as /dev/ttyACM0,115200")
+
+
+def _check_socket(connection: str) -> None:
+    """tcp:/udp*: forms need HOST:PORT after the prefix; mavutil would fail on int('...') instead."""
+    _, _, address = connection.partition(":")
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise LinkError(f"{connection}: expected {connection.split(':')[0]}:HOST:PORT with a port "
+                        f"number 1-65535")
+
+
 def _split_serial(connection: str) -> tuple[str, int]:
+    kind, colon, _ = connection.partition(":")
+    if colon and not connection.startswith(("/", ".")) and not kind.upper().startswith("COM"):
+        # Not a path: mavutil would read "name:thing" as a UDP address and fail on int('thing').
+        raise LinkError(f"{connection}: unknown connection kind '{kind}:'; use {CONNECTION_FORMS}")
     port, _, baud = connection.partition(",")
     if not baud:
         return port, DEFAULT_BAUD
@@ -88,6 +105,7 @@ class Channel:
             if connection.startswith(_CAN_PREFIX):
                 self._conn = _open_can(connection, source_system, source_component)
             elif connection.startswith(_SOCKET_PREFIXES):
+                _check_socket(connection)
                 self._conn = mavutil.mavlink_connection(
                     connection, source_system=source_system, source_component=source_component,
                     dialect="tdcr", autoreconnect=False)
