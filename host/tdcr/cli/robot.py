@@ -360,6 +360,7 @@ def run_status(args) -> int:
     robot = _robot(args)
     with _connect(args, sync_clocks=False) as link:
         link.telemetry.wait(lambda t: all(k in t.cable_states for k in link.segments), 1.0)
+        _request_controller_status(link)
         states = link.telemetry.newest_cable_states()
         report = {"robot": robot.name, "controllers": []}
         for controller in link.controllers:
@@ -369,6 +370,7 @@ def run_status(args) -> int:
                 "connection": controller.channel.connection, "board": controller.board,
                 "firmware": controller.segments[0].firmware_version_text if controller.segments else "",
                 "state": state_name(link.state(controller)), "faults": protocol.fault_names(flags),
+                "loop": _loop_health(link.telemetry.statuses.get(controller.component_id)),
                 "segments": {},
             }
             for info in controller.segments:
@@ -392,6 +394,13 @@ def run_status(args) -> int:
     for entry in report["controllers"]:
         print(f"{entry['name']} on {entry['connection']}: {entry['state']}, faults: "
               f"{', '.join(entry['faults']) or 'none'} (board {entry['board']}, firmware {entry['firmware']})")
+        loop = entry["loop"]
+        if loop is None:
+            print("  loop: no TDCR_CONTROLLER_STATUS received")
+        else:
+            print(f"  loop: tick avg {loop['tick_avg_us']} us, max {loop['tick_max_us']} us of "
+                  f"{loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
+                  f"{loop['setpoints_rejected']} rejected; last reset {loop['reset_cause']}")
         for segment, cable in entry["segments"].items():
             if cable is None:
                 print(f"  segment {segment}: no telemetry")
@@ -405,6 +414,30 @@ def run_status(args) -> int:
     for line in report["log"][-5:]:
         print(f"log {line}")
     return 0
+
+
+def _request_controller_status(link) -> None:
+    """Ask controllers not yet heard for TDCR_CONTROLLER_STATUS (sent at 1 Hz), then wait briefly."""
+    from tdcr.link.identity import MAV_CMD_REQUEST_MESSAGE
+    for controller in link.controllers:
+        if controller.component_id not in link.telemetry.statuses:
+            try:
+                controller.commands.send(MAV_CMD_REQUEST_MESSAGE,
+                                         [protocol.MAVLINK_MSG_ID_TDCR_CONTROLLER_STATUS],
+                                         timeout=0.3, retries=1)
+            except LinkError:
+                pass  # the line for it says "no TDCR_CONTROLLER_STATUS received"
+    link.telemetry.wait(lambda t: all(c.component_id in t.statuses for c in link.controllers), 1.0)
+
+
+def _loop_health(status) -> dict | None:
+    """The control loop's timing and the setpoint counters from one TDCR_CONTROLLER_STATUS."""
+    if status is None:
+        return None
+    return {"period_us": status.loop_period, "tick_avg_us": status.loop_time_avg,
+            "tick_max_us": status.loop_time_max, "setpoints_accepted": status.setpoints_accepted,
+            "setpoints_rejected": status.setpoints_rejected,
+            "reset_cause": protocol.enum_name("TDCR_RESET_CAUSE", status.reset_cause)}
 
 
 def run_simple(args) -> int:
