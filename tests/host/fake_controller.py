@@ -86,6 +86,7 @@ class FakeController:
         self.telemetry_pause_after_home = 0.0  # s without heartbeats or telemetry after a HOME ack
         self._telemetry_paused_until = 0.0
         self.drop_param_sets = 0
+        self.drop_param_lists = 0  # ignore this many PARAM_REQUEST_LISTs
         self.silent = False  # sends nothing, answers nothing (a killed controller)
         self.answer_timesync = True
         # What the host sent, for assertions.
@@ -228,6 +229,9 @@ class FakeController:
         elif kind == "TIMESYNC" and msg.tc1 == 0 and self.answer_timesync:
             self._send(self._mav.timesync_encode(int(self.now() * 1e9), msg.ts1))
         elif kind == "PARAM_REQUEST_LIST" and msg.target_component == self.component:
+            if self.drop_param_lists > 0:
+                self.drop_param_lists -= 1
+                return
             for i, name in enumerate(self.params):
                 self._send(self._param_value(name))
         elif kind == "PARAM_REQUEST_READ" and msg.target_component == self.component:

@@ -157,6 +157,12 @@ def test_params_list_get_set_save(fakes, link_to):
     with pytest.raises(ParamError, match="keeps 100"):
         params.set("PID_KP", 500.0)  # the controller clamps it
     params.timeout = 0.05
+    fake.drop_param_lists = 2  # lost requests (one CAN fragment is enough) are asked again
+    assert list(params.list()) == list(listed) and fake.drop_param_lists == 0
+    fake.drop_param_lists = params.retries + 1
+    with pytest.raises(ParamError, match="no PARAM_VALUE answered 4 PARAM_REQUEST_LIST"):
+        params.list()
+    fake.drop_param_lists = 0
     fake.drop_param_sets = 1
     assert params.set("PID_KP", 4.0).value == pytest.approx(4.0)  # retried
     with pytest.raises(ParamError, match="no parameter 'NOPE'"):

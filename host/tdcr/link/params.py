@@ -115,12 +115,19 @@ class ParamClient:
         found: dict[int, Param] = {}
         count = None
         with self.channel.waiter(self._from_target) as values:
-            self.channel.send("param_request_list", self.target_system, self.target_component)
             deadline = time.monotonic() + timeout
             quiet = self.timeout  # a pause this long ends the stream
+            requests = 0
             while time.monotonic() < deadline:
+                if count is None and requests <= self.retries:
+                    # Until the first PARAM_VALUE, a silence means the request (or the start of
+                    # the answer) was lost, e.g. one CAN fragment: ask again.
+                    self.channel.send("param_request_list", self.target_system, self.target_component)
+                    requests += 1
                 msg = values.get(min(quiet, deadline - time.monotonic()))
                 if msg is None:
+                    if count is None and requests <= self.retries:
+                        continue
                     break
                 param = self._param(msg)
                 count = param.count
@@ -129,8 +136,8 @@ class ParamClient:
                 if count is not None and len(found) >= count:
                     break
             if count is None:
-                raise ParamError(f"{self.who}: no PARAM_VALUE answered PARAM_REQUEST_LIST on "
-                                 f"{self.channel.connection} within {self.timeout:g} s")
+                raise ParamError(f"{self.who}: no PARAM_VALUE answered {requests} PARAM_REQUEST_LIST "
+                                 f"on {self.channel.connection} ({self.timeout:g} s each)")
             for index in range(count):
                 if index in found:
                     continue
