@@ -53,7 +53,8 @@ class FakeController:
     def __init__(self, index: int = 0, segments: tuple[int, ...] = (0,), system_id: int = 1,
                  time_scale: float = 1.0, clock_offset: float = 123.0, speed_max: float = 0.0057,
                  stroke: float = 0.150, home_position: float = 0.075, heartbeat_hz: float = 10.0,
-                 telemetry_hz: float = 50.0, watchdog: float = 0.7, home_time: float = 0.05,
+                 telemetry_hz: float = 50.0, watchdog: float = 0.7, arm_idle: float = 30.0,
+                 home_time: float = 0.05,
                  homed: bool = False, board: str = "fake", nominals: tuple[float, ...] | None = None):
         self.component = USER1 + index
         self.system_id = system_id
@@ -67,6 +68,9 @@ class FakeController:
         # Controller s armed without a setpoint before it disarms (the firmware's WDG_TIMEOUT_MS +
         # WDG_HOLD_MS, counted from arming or the last setpoint).
         self.watchdog = watchdog
+        # Armed but no setpoint yet: it holds this long (ARM_IDLE_MS), as the firmware does.
+        self.arm_idle = arm_idle
+        self._streaming = False
         self.home_time = home_time
         self.board = board
         nominals = nominals or tuple(0.22 * (i + 1) for i in segments)
@@ -285,6 +289,7 @@ class FakeController:
                     return MAV_RESULT_TEMPORARILY_REJECTED
                 self.state = ARMED
                 self._last_setpoint = self.now()
+                self._streaming = False
                 for seg in self.segments.values():
                     seg.queue.clear()
                     seg.anchor = (self.now(), list(seg.lengths))
@@ -327,6 +332,7 @@ class FakeController:
         seg.queue = [item for item in seg.queue if item[0] < t] + [(t, lengths)]
         seg.last_seq = msg.seq
         self._last_setpoint = self.now()
+        self._streaming = True
 
     def _target(self, seg: FakeSegment, now: float) -> list[float]:
         """Linear interpolation of the queue, like firmware/core/setpoint.c."""
@@ -349,7 +355,7 @@ class FakeController:
             self.state = DISARMED
         if self.state != ARMED:
             return
-        if now - self._last_setpoint > self.watchdog:
+        if now - self._last_setpoint > (self.watchdog if self._streaming else self.arm_idle):
             self.faults |= FAULT_WATCHDOG
             self.state = DISARMED
             return

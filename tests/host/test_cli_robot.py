@@ -16,7 +16,9 @@ from tdcr.kinematics import Arc
 from tdcr.motion import KinematicModel
 from tdcr.robot import load_robot
 
-SCALE = 10.0  # fake clocks 10x real time: a 5 s move takes 0.5 s
+# Fake clocks 3x real time. Faster would shrink the 0.7 s watchdog below what a loaded 2-core CI
+# machine can promise between two setpoints (at 10x it was 70 ms, and a move once timed out).
+SCALE = 3.0
 
 
 @pytest.fixture
@@ -154,9 +156,7 @@ def test_validate_tracker_export_against_a_reference(tmp_path, capsys):
 
 
 def test_jog_through_a_pipe_moves_and_explains_unreachable_targets(monkeypatch, capsys):
-    # Jog solves IK between setpoints; a 10x clock would leave only 70 ms of watchdog slack on
-    # the host, less than a loaded CI machine can promise. 3x still keeps the test short.
-    fake = FakeController(time_scale=3.0).start()
+    fake = FakeController(time_scale=SCALE).start()
     try:
         _jog_session(fake, monkeypatch, capsys)
     finally:

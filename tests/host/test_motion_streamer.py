@@ -14,7 +14,7 @@ from tdcr.motion import KinematicModel, Streamer, joint_move
 from tdcr.motion.streamer import SLEW
 from tdcr.robot import load_robot
 
-SCALE = 5.0  # the fakes' clocks run 5x faster: a 4 s move takes 0.8 s
+SCALE = 3.0  # the fakes' clocks run 3x faster: a 4 s move takes 1.3 s, the watchdog leaves 233 ms of slack
 
 
 @pytest.fixture
