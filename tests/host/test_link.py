@@ -160,7 +160,7 @@ def test_params_list_get_set_save(fakes, link_to):
     fake.drop_param_lists = 2  # lost requests (one CAN fragment is enough) are asked again
     assert list(params.list()) == list(listed) and fake.drop_param_lists == 0
     fake.drop_param_lists = params.retries + 1
-    with pytest.raises(ParamError, match="no PARAM_VALUE answered 4 PARAM_REQUEST_LIST"):
+    with pytest.raises(ParamError, match="no PARAM_VALUE answered 6 PARAM_REQUEST_LIST"):
         params.list()
     fake.drop_param_lists = 0
     fake.drop_param_sets = 1

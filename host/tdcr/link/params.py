@@ -83,7 +83,7 @@ class ParamClient:
 
     def __init__(self, channel: Channel, target_system: int, target_component: int,
                  commands: CommandClient | None = None, encoding: str = ENCODE_C_CAST,
-                 timeout: float = 0.5, retries: int = 3, who: str | None = None):
+                 timeout: float = 0.5, retries: int = 5, who: str | None = None):
         self.channel = channel
         self.target_system = target_system
         self.target_component = target_component
