@@ -86,6 +86,33 @@ def test_unreachable_target_is_refused_with_the_nearest_reachable_tip(fake, caps
     assert not fake.setpoints
 
 
+def _interrupt(*_args, **_kwargs):
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("where", ["tdcr.motion.Streamer.check_ready",  # waiting to see ARMED
+                                   "tdcr.cli.robot._ProgressPrinter.__init__"])  # before streaming
+def test_ctrl_c_after_arming_but_before_streaming_disarms(fake, capsys, monkeypatch, where):
+    # Armed controllers without setpoints hold for ARM_IDLE_MS (30 s): a Ctrl-C between the arm
+    # and the first setpoint must disarm them like one during the motion does.
+    assert tdcr(fake, "home") == 0
+    monkeypatch.setattr(where, _interrupt)
+    target = ",".join(f"{v:.6f}" for v in bent_tip(2.0, 0.5))
+    code = tdcr(fake, "move", "--robot", "prototype", "--position", target, "--arm")
+    assert code == 130
+    assert "interrupted: every controller was disarmed" in capsys.readouterr().err
+    assert fake.state == DISARMED and not fake.setpoints
+
+
+def test_ctrl_c_in_a_command_that_never_armed_leaves_the_state_alone(fake, capsys, monkeypatch):
+    # Another `tdcr` may be driving the robot: `tdcr status` interrupted must not disarm it.
+    assert tdcr(fake, "home") == 0 and tdcr(fake, "arm") == 0
+    monkeypatch.setattr("tdcr.cli.robot._request_controller_status", _interrupt)
+    assert tdcr(fake, "status") == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert fake.state == ARMED
+
+
 def test_fault_is_reported_with_clear_as_remedy(fake, capsys):
     fake.inject_fault(2)
     assert tdcr(fake, "move", "--robot", "prototype", "--position", "0,0,0.22", "--arm") == 4

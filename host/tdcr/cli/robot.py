@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import re
@@ -150,12 +151,21 @@ def _robot(args):
     return load_robot(name)
 
 
+@contextlib.contextmanager
 def _connect(args, sync_clocks: bool = True):
+    """The link to the robot for one command; closed at the end. A Ctrl-C after the command armed
+    or homed the controllers disarms them, wherever it lands (planning, the seed table, a file)."""
     from tdcr.link import RobotLink
-    link = RobotLink.connect(_connections(args), timeout=args.timeout, sync_clocks=sync_clocks)
-    # The first telemetry shows where the robot is; without it no command can check its state.
-    link.telemetry.wait(lambda t: all(c.component_id in t.heartbeats for c in link.controllers), 1.5)
-    return link
+    from tdcr.motion.streamer import disarm_after_interrupt
+    with RobotLink.connect(_connections(args), timeout=args.timeout, sync_clocks=sync_clocks) as link:
+        # The first telemetry shows where the robot is; without it no command can check its state.
+        link.telemetry.wait(lambda t: all(c.component_id in t.heartbeats for c in link.controllers), 1.5)
+        try:
+            yield link
+        except KeyboardInterrupt:
+            if not link.started_motion:
+                raise
+            raise disarm_after_interrupt(link) from None
 
 
 def _check_robot_matches(robot, link) -> None:

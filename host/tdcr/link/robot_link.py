@@ -91,6 +91,9 @@ class RobotLink:
         for channel in channels:
             channel.add_listener(self._note_alive)
         self._clock_refresher = ClockRefresher([c.clock for c in controllers])
+        # True once this link armed or homed the controllers: a Ctrl-C from then on must disarm
+        # them, or they would hold armed for ARM_IDLE_MS with nobody streaming.
+        self.started_motion = False
 
     # -- building ------------------------------------------------------------------------------
     @classmethod
@@ -234,12 +237,14 @@ class RobotLink:
             raise errors[0]
 
     def arm(self) -> None:
+        self.started_motion = True  # before the command: an interrupt may land between two acks
         self.command_all(MAV_CMD_COMPONENT_ARM_DISARM, [1])
 
     def disarm(self) -> None:
         self.command_all(MAV_CMD_COMPONENT_ARM_DISARM, [0])
 
     def home(self, method: int = 0) -> None:
+        self.started_motion = True
         self.command_all(protocol.MAV_CMD_TDCR_HOME, [-1, method])
 
     def estop(self) -> None:

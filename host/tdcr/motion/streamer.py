@@ -63,6 +63,15 @@ def _short_gc_pauses():
         gc.unfreeze()
 
 
+def disarm_after_interrupt(link: RobotLink) -> MotionInterrupted:
+    """Disarm every controller after Ctrl-C; the error to raise, saying whether that worked."""
+    problems = link.stop_all(estop=False)
+    message = "interrupted: every controller was disarmed (the lead screws hold the pose)"
+    if problems:
+        message += "; stopping also failed: " + "; ".join(problems)
+    return MotionInterrupted(message)
+
+
 @dataclass
 class Progress:
     fraction: float  # 0..1 of the trajectory's duration
@@ -196,17 +205,16 @@ class Streamer:
 
     def stream(self, feed: Feed, on_progress: Callable[[Progress], None] | None = None) -> StreamResult:
         """Stream any feed until it is done, with the same safe stops as run()."""
-        self.check_ready()
+        try:
+            self.check_ready()  # the controllers are armed by now: Ctrl-C here must disarm too
+        except KeyboardInterrupt:
+            raise disarm_after_interrupt(self.link) from None
         started = time.monotonic()
         try:
             with _short_gc_pauses():
                 return self._stream(feed, on_progress, started)
         except KeyboardInterrupt:
-            problems = self.link.stop_all(estop=False)
-            message = "interrupted: every controller was disarmed (the lead screws hold the pose)"
-            if problems:
-                message += "; stopping also failed: " + "; ".join(problems)
-            raise MotionInterrupted(message) from None
+            raise disarm_after_interrupt(self.link) from None
         except LinkLostError as exc:
             problems = self.link.stop_all(estop=True, lost=exc.lost)
             raise LinkLostError(self._stop_message(str(exc), problems, started), lost=exc.lost) from None
