@@ -111,12 +111,16 @@ def test_host_stopped_mid_motion_leaves_the_controllers_safe(start_sim, how):
     with link:
         move.send_signal(getattr(signal, how))
         stopped_at = time.monotonic()
-        move.communicate(timeout=20)
+        _, err = move.communicate(timeout=20)
+        exited_s = time.monotonic() - stopped_at
         wait_for(lambda: all(link.state(c) == STATE["DISARMED"] for c in link.controllers), 5.0,
                  "every controller to disarm")
         # Robot time: WDG_TIMEOUT_MS + WDG_HOLD_MS = 0.7 s at most, plus the link's delays.
         elapsed_robot_s = (time.monotonic() - stopped_at) * state.time_scale
-        assert elapsed_robot_s < 0.7 + 1.0, f"disarmed after {elapsed_robot_s:.2f} s of robot time"
+        flags = [protocol.fault_names(link.fault_flags(c)) for c in link.controllers]
+        assert elapsed_robot_s < 0.7 + 1.0, (f"disarmed after {elapsed_robot_s:.2f} s of robot time; "
+                                             f"tdcr exited {exited_s:.3f} s after the signal with "
+                                             f"{move.returncode}: {err.strip()!r}; faults {flags}")
         if how == "SIGKILL":  # nobody disarmed them: their own watchdog did
             assert all(link.fault_flags(c) & protocol.TDCR_FAULT_WATCHDOG_EXPIRED for c in link.controllers)
         else:  # Ctrl-C: the host disarmed them itself, no watchdog fault
