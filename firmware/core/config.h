@@ -8,6 +8,10 @@
  * parameter, the arrays are sized for the larger case. */
 #define MAX_ACTUATORS HAL_MAX_CHANNELS
 
+/* A segment has 3 cables, each pulled by its own actuator; a board drives 1 or 2 segments. */
+#define ACTUATORS_PER_SEGMENT 3
+#define MAX_SEGMENTS (MAX_ACTUATORS / ACTUATORS_PER_SEGMENT)
+
 #define CONTROL_RATE_DEFAULT_HZ 1000
 
 #endif /* TDCR_CORE_CONFIG_H */

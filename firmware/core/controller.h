@@ -11,9 +11,6 @@
 #include "core/faults.h"
 #include "core/setpoint.h"
 
-#define ACTUATORS_PER_SEGMENT 3
-#define MAX_SEGMENTS (MAX_ACTUATORS / ACTUATORS_PER_SEGMENT)
-
 /*
  *   BOOT --first tick--> DISARMED <--------------------------------+
  *                          |  ^  \--home--> HOMING --done---------/|

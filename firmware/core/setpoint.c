@@ -12,11 +12,11 @@ static setpoint_t *item(setpoint_queue_t *q, uint8_t i)
 void setpoint_queue_reset(setpoint_queue_t *q, uint8_t actuator_count, uint64_t now_us,
                           const float position_mm[])
 {
-    q->actuator_count = actuator_count > MAX_ACTUATORS ? MAX_ACTUATORS : actuator_count;
+    q->actuator_count = actuator_count > SETPOINT_VALUES ? SETPOINT_VALUES : actuator_count;
     q->head = 0;
     q->count = 0;
     q->anchor.time_us = now_us;
-    for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
+    for (uint8_t i = 0; i < SETPOINT_VALUES; i++) {
         q->anchor.position_mm[i] = i < q->actuator_count ? position_mm[i] : 0.0f;
         q->anchor.velocity_mm_s[i] = 0.0f;
     }
@@ -61,8 +61,8 @@ setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
     }
     /* Re-anchor at the current target: the interpolation line through "now" is unchanged,
      * and a plan restart below then continues from where the target really is. */
-    float current[MAX_ACTUATORS];
-    float current_velocity[MAX_ACTUATORS];
+    float current[SETPOINT_VALUES];
+    float current_velocity[SETPOINT_VALUES];
     setpoint_queue_sample(q, now_us, current, current_velocity);
     q->anchor.time_us = now_us;
     for (uint8_t i = 0; i < q->actuator_count; i++) {
@@ -118,7 +118,7 @@ void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float position_
 
 void setpoint_queue_flush(setpoint_queue_t *q, uint64_t now_us)
 {
-    float current[MAX_ACTUATORS];
+    float current[SETPOINT_VALUES];
     setpoint_queue_sample(q, now_us, current, NULL);
     setpoint_queue_reset(q, q->actuator_count, now_us, current);
 }

@@ -15,10 +15,14 @@
  */
 #define SETPOINT_QUEUE_LEN 32   /* 0.64 s of lead at the host's 50 Hz default */
 
+/* One queue per segment (the host sends one setpoint message per segment), so a point holds
+ * the positions of one segment's actuators: sized for 3, not for the board's 6. */
+#define SETPOINT_VALUES ACTUATORS_PER_SEGMENT
+
 typedef struct {
     uint64_t time_us;
-    float position_mm[MAX_ACTUATORS];
-    float velocity_mm_s[MAX_ACTUATORS];  /* feed-forward at time_us, if velocity_valid       */
+    float position_mm[SETPOINT_VALUES];
+    float velocity_mm_s[SETPOINT_VALUES];  /* feed-forward at time_us, if velocity_valid       */
     bool velocity_valid;                 /* else the slope of the interpolation is used     */
 } setpoint_t;
 
@@ -29,8 +33,8 @@ typedef enum {
 } setpoint_result_t;
 
 typedef struct {
-    float min_mm[MAX_ACTUATORS];
-    float max_mm[MAX_ACTUATORS];
+    float min_mm[SETPOINT_VALUES];
+    float max_mm[SETPOINT_VALUES];
     float tolerance_mm;          /* beyond a limit by at most this: clamped, not rejected    */
 } setpoint_limits_t;
 
