@@ -27,9 +27,15 @@ def tdcr(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
                           env=dict(os.environ))
 
 
+def _ctrl_c_as_at_a_terminal() -> None:
+    # A shell starts background jobs with SIGINT ignored, and Python then keeps ignoring it: a
+    # test run launched that way (`make test &`, some CI runners) would deliver no Ctrl-C at all.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_tdcr(*args: str) -> subprocess.Popen:
     return subprocess.Popen([*TDCR, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ))
+                            env=dict(os.environ), preexec_fn=_ctrl_c_as_at_a_terminal)
 
 
 def tip_of(link, robot) -> np.ndarray:
