@@ -111,7 +111,7 @@ def test_killing_one_controller_mid_motion_stops_the_others_and_names_it(start_s
                  2.0, "controller 0 to stop")
 
 
-@pytest.mark.parametrize("how", ["SIGKILL", "SIGINT"])
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGINT", "SIGTERM"])
 def test_host_stopped_mid_motion_leaves_the_controllers_safe(start_sim, how):
     state, move, link = _move_underway(start_sim)
     with link:
@@ -129,7 +129,7 @@ def test_host_stopped_mid_motion_leaves_the_controllers_safe(start_sim, how):
                                              f"{move.returncode}: {err.strip()!r}; faults {flags}")
         if how == "SIGKILL":  # nobody disarmed them: their own watchdog did
             assert all(link.fault_flags(c) & protocol.TDCR_FAULT_WATCHDOG_EXPIRED for c in link.controllers)
-        else:  # Ctrl-C: the host disarmed them itself, no watchdog fault
+        else:  # Ctrl-C or `kill`: the host disarmed them itself, no watchdog fault
             assert move.returncode == 130
             assert not any(link.fault_flags(c) & protocol.TDCR_FAULT_WATCHDOG_EXPIRED for c in link.controllers)
 

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 
 from tdcr.errors import TdcrError
 
@@ -32,11 +35,30 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _raise_interrupt(_signum, _frame) -> None:
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _sigterm_as_ctrl_c():
+    """`kill` (SIGTERM) stops a command the way Ctrl-C does: a motion disarms the controllers
+    and says so, instead of dying and leaving them to their watchdog fault."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread may install handlers
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        code = args.func(args)
+        with _sigterm_as_ctrl_c():
+            code = args.func(args)
     except TdcrError as exc:
         # One clear line on stderr; the traceback helps nobody at the robot.
         print(f"tdcr: error: {exc}", file=sys.stderr)
