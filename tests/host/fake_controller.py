@@ -21,6 +21,7 @@ BOOT, DISARMED, HOMING, ARMED, FAULT, ESTOP = range(6)
 FAULT_WATCHDOG = 1
 FAULT_SETPOINT_INVALID = 16
 FAULT_NOT_HOMED = 256
+FAULT_HOMING_FAILED = 2048
 LATCHED_FAULTS = 0xFFFF & ~FAULT_NOT_HOMED
 
 MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_DENIED = 0, 1, 2
@@ -91,6 +92,7 @@ class FakeController:
         self._telemetry_paused_until = 0.0
         self.drop_param_sets = 0
         self.drop_param_lists = 0  # ignore this many PARAM_REQUEST_LISTs
+        self.homing_fails = False  # homing ends in FAULT (HOMING_FAILED), still not homed
         self.silent = False  # sends nothing, answers nothing (a killed controller)
         self.answer_timesync = True
         # What the host sent, for assertions.
@@ -351,8 +353,12 @@ class FakeController:
         dt = now - getattr(self, "_last_step", now)
         self._last_step = now
         if self.state == HOMING and now >= self._home_done_at:
-            self.faults &= ~FAULT_NOT_HOMED
-            self.state = DISARMED
+            if self.homing_fails:
+                self.faults |= FAULT_HOMING_FAILED
+                self.state = FAULT
+            else:
+                self.faults &= ~FAULT_NOT_HOMED
+                self.state = DISARMED
         if self.state != ARMED:
             return
         if now - self._last_setpoint > (self.watchdog if self._streaming else self.arm_idle):

@@ -64,6 +64,13 @@ def test_home_waits_for_a_report_from_after_its_command(capsys):
         fake.stop()
 
 
+def test_home_that_fails_names_the_state_and_the_fault(fake, capsys):
+    fake.homing_fails = True
+    assert tdcr(fake, "home") == 4
+    err = capsys.readouterr().err
+    assert "homing failed: controller 0 (segment 0) is FAULT (NOT_HOMED, HOMING_FAILED)" in err, err
+
+
 def test_move_reaches_a_reachable_target_and_reports_the_tip_error(fake, capsys):
     assert tdcr(fake, "home") == 0
     target = bent_tip(2.0, 0.5)

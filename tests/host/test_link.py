@@ -171,6 +171,29 @@ def test_params_list_get_set_save(fakes, link_to):
     assert fake.saved_params["PID_KP"] == (4.0, 9)
 
 
+def test_state_is_the_newest_of_heartbeat_status_and_cable_state(fakes, link_to):
+    # Homing ends between a heartbeat and the next cable state: the status sent after it says
+    # DISARMED while the heartbeat before it still said HOMING. The newest report wins.
+    from dataclasses import replace
+    fake = fakes()
+    link = link_to(fake)
+    controller = link.controllers[0]
+    assert link.telemetry.wait(lambda t: controller.component_id in t.statuses and 0 in t.cable_states, 2.0)
+    fake.silent = True
+    time.sleep(0.05)
+    telemetry = link.telemetry
+    cid = controller.component_id
+    telemetry.cable_states[0] = replace(telemetry.cable_states[0], state=2, received=10.0)  # HOMING
+    telemetry.heartbeats[cid] = replace(telemetry.heartbeats[cid], state=2, received=11.0)
+    telemetry.statuses[cid] = replace(telemetry.statuses[cid], state=DISARMED, fault_flags=0, received=12.0)
+    assert link.state(controller) == DISARMED
+    assert link.report_since(controller, 9.0) == (DISARMED, 0)
+    telemetry.heartbeats[cid] = replace(telemetry.heartbeats[cid], state=ARMED, received=13.0)
+    assert link.state(controller) == ARMED
+    telemetry.cable_states[0] = replace(telemetry.cable_states[0], state=DISARMED, fault_flags=8, received=14.0)
+    assert link.state(controller) == DISARMED and link.fault_flags(controller) == 8
+
+
 def test_link_loss_names_the_silent_controller(fakes, link_to):
     a, b = fakes(index=0, segments=(0,)), fakes(index=1, segments=(1,))
     link = link_to(a, b)

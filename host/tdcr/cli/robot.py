@@ -512,11 +512,13 @@ def run_home(args) -> int:
             if time.monotonic() > deadline:
                 raise LinkError("homing did not finish within 10 minutes")
             print("  homing: " + ", ".join(f"{c.name} {state_name(link.state(c))}" for c in link.controllers))
-        failed = [c for c in link.controllers if link.state(c) != DISARMED or link.fault_flags(c)]
+        # Judged on the reports that ended the wait, not on a newer mix of messages.
+        final = [(c, *link.report_since(c, acked)) for c in link.controllers]
+        failed = [(c, state, flags) for c, state, flags in final if state != DISARMED or flags]
         if failed:
             raise MotionError("homing failed: " + "; ".join(
-                f"{c.name} is {state_name(link.state(c))} ({', '.join(protocol.fault_names(link.fault_flags(c)))})"
-                for c in failed) + "; see `tdcr status` for the controllers' messages")
+                f"{c.name} is {state_name(state)} ({', '.join(protocol.fault_names(flags))})"
+                for c, state, flags in failed) + "; see `tdcr status` for the controllers' messages")
         print("homed: every controller DISARMED without faults (`tdcr arm` to move)")
     return 0
 

@@ -178,22 +178,24 @@ class RobotLink:
             controller.last_heartbeat = now
 
     def state(self, controller: Controller) -> int | None:
-        """The controller's TDCR_CONTROLLER_STATE from its newest heartbeat or cable state."""
-        return self._newest(controller, self.telemetry.heartbeats.get(controller.component_id), "state")
+        """The controller's TDCR_CONTROLLER_STATE from its newest heartbeat, status or cable state.
+
+        Every message that carries the state counts: one left out can be older than the newest
+        report yet newer than the others (a HOMING heartbeat after a DISARMED status)."""
+        return self._newest(controller, "state", self.telemetry.heartbeats, self.telemetry.statuses)
 
     def fault_flags(self, controller: Controller) -> int:
         """The controller's newest reported TDCR_FAULT flags (0 before any telemetry)."""
-        flags = self._newest(controller, self.telemetry.statuses.get(controller.component_id), "fault_flags")
+        flags = self._newest(controller, "fault_flags", self.telemetry.statuses)
         return 0 if flags is None else flags
 
-    def _newest(self, controller: Controller, record, field: str):
-        """`field` from whichever is newer: the controller's own record or a cable state of its segments."""
-        newest, value = (record.received, getattr(record, field)) if record is not None else (-1.0, None)
-        for info in controller.segments:
-            cable = self.telemetry.cable_states.get(info.segment)
-            if cable is not None and cable.received > newest:
-                newest, value = cable.received, getattr(cable, field)
-        return value
+    def _newest(self, controller: Controller, field: str, *own: dict):
+        """`field` from the newest of the controller's own records (by component id, from each
+        dict in `own`) and the cable states of its segments."""
+        records = [records.get(controller.component_id) for records in own]
+        records += [self.telemetry.cable_states.get(info.segment) for info in controller.segments]
+        records = [r for r in records if r is not None]
+        return getattr(max(records, key=lambda r: r.received), field) if records else None
 
     def report_since(self, controller: Controller, since: float) -> tuple[int, int] | None:
         """(state, fault flags) from the controller's newest status or cable state received after
