@@ -28,12 +28,12 @@ from tdcr.kinematics.common import (
     cables_from_arc,
     segment_transform,
 )
-from tdcr.kinematics.ik import IKResult, IKSolver, solve_position
+from tdcr.kinematics.ik import IKResult, IKSolver, PoseTarget, solve_position
 from tdcr.kinematics.limits import JointLimits
 from tdcr.kinematics.workspace import Workspace, sample_workspace
 
 __all__ = [
-    "Arc", "Bend", "ChainModel", "IKResult", "IKSolver", "JointLimits", "Workspace",
+    "Arc", "Bend", "ChainModel", "IKResult", "IKSolver", "JointLimits", "PoseTarget", "Workspace",
     "arc_from_cables", "arc_to_bend", "batch_cable_lengths", "batch_forward", "bend_from_cables",
     "bend_to_arc", "bends_from_cables", "cable_lengths", "cables_from_arc", "direction_jacobian",
     "forward", "home_bends", "sample_workspace", "segment_frames", "segment_transform",

@@ -20,6 +20,7 @@ import numpy as np
 from tdcr.kinematics.common import (
     Bend,
     bend_from_cables,
+    rotation_slope,
     section_factor,
     section_factor_slope,
     shape_factors,
@@ -64,42 +65,49 @@ def unflatten(q: Sequence[float]) -> list[Bend]:
 # --- forward kinematics ---------------------------------------------------------------------
 
 
-def _mat_mul(a, b):
-    return tuple(
-        tuple(a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3))
-        for i in range(3)
-    )
+def _chain_pose(q: Sequence[float]):
+    """Tip rotation (9 floats, row-major) and position (3 floats) of flat joints q: scalar math,
+    no arrays (numpy costs more than the arithmetic at this size). forward() and
+    segment_frames() run on it; ChainModel.pose is the same loop with Jacobians."""
+    r00 = r11 = r22 = 1.0
+    r01 = r02 = r10 = r12 = r20 = r21 = 0.0
+    px = py = pz = 0.0
+    for i in range(0, len(q), 3):
+        u, v, s = q[i], q[i + 1], q[i + 2]
+        sinc, g, c = shape_factors(math.sqrt(u * u + v * v))
+        guu, guv, gvv, su, sv = g * u * u, g * u * v, g * v * v, sinc * u, sinc * v
+        lx, ly, lz = s * g * u, s * g * v, s * sinc
+        px += r00 * lx + r01 * ly + r02 * lz
+        py += r10 * lx + r11 * ly + r12 * lz
+        pz += r20 * lx + r21 * ly + r22 * lz
+        # R <- R L with L = [[1 - guu, -guv, su], [-guv, 1 - gvv, sv], [-su, -sv, c]]
+        r00, r01, r02 = (r00 * (1.0 - guu) - r01 * guv - r02 * su,
+                         -r00 * guv + r01 * (1.0 - gvv) - r02 * sv,
+                         r00 * su + r01 * sv + r02 * c)
+        r10, r11, r12 = (r10 * (1.0 - guu) - r11 * guv - r12 * su,
+                         -r10 * guv + r11 * (1.0 - gvv) - r12 * sv,
+                         r10 * su + r11 * sv + r12 * c)
+        r20, r21, r22 = (r20 * (1.0 - guu) - r21 * guv - r22 * su,
+                         -r20 * guv + r21 * (1.0 - gvv) - r22 * sv,
+                         r20 * su + r21 * sv + r22 * c)
+    return (r00, r01, r02, r10, r11, r12, r20, r21, r22), (px, py, pz)
 
 
-def _mat_vec(a, x):
-    return tuple(a[i][0] * x[0] + a[i][1] * x[1] + a[i][2] * x[2] for i in range(3))
+def _frame(rotation, position) -> np.ndarray:
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation
+    px, py, pz = position
+    return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz], [0.0, 0.0, 0.0, 1.0]])
 
 
 def segment_frames(bends: Sequence[Bend]) -> list[np.ndarray]:
     """4x4 transforms of every segment's tip frame in the robot base frame, base to tip."""
-    rotation = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    position = (0.0, 0.0, 0.0)
-    frames = []
-    for u, v, s in bends:
-        sinc, g, c = shape_factors(math.hypot(u, v))
-        local_r = (
-            (1.0 - g * u * u, -g * u * v, sinc * u),
-            (-g * u * v, 1.0 - g * v * v, sinc * v),
-            (-sinc * u, -sinc * v, c),
-        )
-        step = _mat_vec(rotation, (s * g * u, s * g * v, s * sinc))
-        position = (position[0] + step[0], position[1] + step[1], position[2] + step[2])
-        rotation = _mat_mul(rotation, local_r)
-        frame = np.eye(4)
-        frame[:3, :3] = rotation
-        frame[:3, 3] = position
-        frames.append(frame)
-    return frames
+    q = flatten(bends)
+    return [_frame(*_chain_pose(q[:i])) for i in range(3, len(q) + 1, 3)]
 
 
 def forward(bends: Sequence[Bend]) -> np.ndarray:
     """4x4 tip transform of the chain in the base frame (one configuration)."""
-    return segment_frames(bends)[-1]
+    return _frame(*_chain_pose([x for bend in bends for x in bend]))
 
 
 def backbone_points(bends: Sequence[Bend], per_segment: int = 20) -> np.ndarray:
@@ -228,71 +236,90 @@ class ChainModel:
         """Tip position p, tip z-axis z, and their Jacobians as lists of 3N columns.
 
         Returns (p, z, jp, jz): p and z 3-tuples; jp[i] = dp/dq_i, jz[i] = dz/dq_i (3-tuples);
-        jp, jz are None unless asked for, z is None unless with_direction.
-
-        Why this form: with A_k the rotation of segment k's base and r_k the tip seen from
-        segment k's end (in that frame), p = b_k + A_k (p_k + R_k r_k), so
-        dp/du_k = A_k (dp_k/du_k + dR_k/du_k r_k); r_k comes from a backward pass.
+        jp, jz are None unless asked for, z is None unless with_direction. A view of pose():
+        the z-axis turns with the tip frame, dz/dq_i = w_i x z.
         """
-        n = self.segment_count
-        bases = []  # A_k (rotation of segment k's base frame), as row tuples
-        locals_ = []  # (u, v, s, sinc, g, c, R_k rows)
-        rot = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        position, r, jp, jw = self.pose(q, with_jacobian)
+        if not with_direction:
+            return position, None, jp, None
+        zx, zy, zz = r[2], r[5], r[8]
+        jz = None if jw is None else [
+            (w1 * zz - w2 * zy, w2 * zx - w0 * zz, w0 * zy - w1 * zx) for w0, w1, w2 in jw]
+        return position, (zx, zy, zz), jp, jz
+
+    def pose(self, q: Sequence[float], with_jacobian: bool = True):
+        """Tip position p, rotation R and the Jacobians of position and orientation.
+
+        Returns (p, r, jp, jw): p a 3-tuple, r 9 floats (row-major), jp[i] = dp/dq_i and
+        jw[i] the tip frame's angular velocity per unit dq_i (both 3-tuples in the base frame,
+        3N columns; None unless asked for).
+
+        Why this form: a segment's rotation is exp([w]) with w = (-v, u, 0) in its base frame
+        (a turn about an axis in its xy plane), so its angular velocity is J_l(w) dw with SO(3)'s
+        left Jacobian J_l = I + g [w] + h [w]^2, linear in what FK already computed. Every joint
+        of segment k turns everything distal of the segment's end rigidly:
+        dp/du_k = A_k dp_k/du_k + w_u x (p - e_k), with A_k segment k's base rotation and e_k
+        its end. One forward pass, no backward pass.
+        """
+        r00 = r11 = r22 = 1.0
+        r01 = r02 = r10 = r12 = r20 = r21 = 0.0
         px = py = pz = 0.0
-        for k in range(n):
-            u, v, s = q[3 * k], q[3 * k + 1], q[3 * k + 2]
+        stored = []
+        for i in range(0, 3 * self.segment_count, 3):
+            u, v, s = q[i], q[i + 1], q[i + 2]
             theta = math.sqrt(u * u + v * v)
             sinc, g, c = shape_factors(theta)
-            guu, guv, gvv = g * u * u, g * u * v, g * v * v
-            su, sv = sinc * u, sinc * v
-            r = ((1.0 - guu, -guv, su), (-guv, 1.0 - gvv, sv), (-su, -sv, c))
+            guu, guv, gvv, su, sv = g * u * u, g * u * v, g * v * v, sinc * u, sinc * v
             lx, ly, lz = s * g * u, s * g * v, s * sinc
-            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = rot
-            px += a0 * lx + a1 * ly + a2 * lz
-            py += b0 * lx + b1 * ly + b2 * lz
-            pz += c0 * lx + c1 * ly + c2 * lz
-            bases.append(rot)
-            locals_.append((u, v, s, theta, sinc, g, c, r))
-            rot = (
-                (a0 * r[0][0] + a1 * r[1][0] + a2 * r[2][0],
-                 a0 * r[0][1] + a1 * r[1][1] + a2 * r[2][1],
-                 a0 * r[0][2] + a1 * r[1][2] + a2 * r[2][2]),
-                (b0 * r[0][0] + b1 * r[1][0] + b2 * r[2][0],
-                 b0 * r[0][1] + b1 * r[1][1] + b2 * r[2][1],
-                 b0 * r[0][2] + b1 * r[1][2] + b2 * r[2][2]),
-                (c0 * r[0][0] + c1 * r[1][0] + c2 * r[2][0],
-                 c0 * r[0][1] + c1 * r[1][1] + c2 * r[2][1],
-                 c0 * r[0][2] + c1 * r[1][2] + c2 * r[2][2]),
-            )
+            if with_jacobian:
+                stored.append((r00, r01, r02, r10, r11, r12, r20, r21, r22, u, v, s, theta, sinc, g))
+            px += r00 * lx + r01 * ly + r02 * lz
+            py += r10 * lx + r11 * ly + r12 * lz
+            pz += r20 * lx + r21 * ly + r22 * lz
+            if with_jacobian:
+                stored[-1] += (px, py, pz)
+            r00, r01, r02 = (r00 * (1.0 - guu) - r01 * guv - r02 * su,
+                             -r00 * guv + r01 * (1.0 - gvv) - r02 * sv,
+                             r00 * su + r01 * sv + r02 * c)
+            r10, r11, r12 = (r10 * (1.0 - guu) - r11 * guv - r12 * su,
+                             -r10 * guv + r11 * (1.0 - gvv) - r12 * sv,
+                             r10 * su + r11 * sv + r12 * c)
+            r20, r21, r22 = (r20 * (1.0 - guu) - r21 * guv - r22 * su,
+                             -r20 * guv + r21 * (1.0 - gvv) - r22 * sv,
+                             r20 * su + r21 * sv + r22 * c)
         position = (px, py, pz)
-        direction = (rot[0][2], rot[1][2], rot[2][2]) if with_direction else None
+        rotation = (r00, r01, r02, r10, r11, r12, r20, r21, r22)
         if not with_jacobian:
-            return position, direction, None, None
-
-        jp: list = [None] * (3 * n)
-        jz: list | None = [None] * (3 * n) if with_direction else None
-        tip_r = (0.0, 0.0, 0.0)  # tip seen from the end of segment k, in that frame
-        tip_z = (0.0, 0.0, 1.0)  # tip z-axis in that frame
-        for k in range(n - 1, -1, -1):
-            u, v, s, theta, sinc, g, c, r = locals_[k]
+            return position, rotation, None, None
+        jp: list = []
+        jw: list = []
+        for a00, a01, a02, a10, a11, a12, a20, a21, a22, u, v, s, theta, sinc, g, ex, ey, ez in stored:
+            h = rotation_slope(theta)
             a_sl, g_sl = shape_slopes(theta)
-            base = bases[k]
-            du, dv = _rotated_vector_derivatives(u, v, sinc, g, c, a_sl, g_sl, tip_r)
-            # Segment k's own tip moves too: dp_k/du = s (g_sl u u + g, g_sl u v, a_sl u).
-            du = (du[0] + s * (g_sl * u * u + g), du[1] + s * g_sl * u * v, du[2] + s * a_sl * u)
-            dv = (dv[0] + s * g_sl * u * v, dv[1] + s * (g_sl * v * v + g), dv[2] + s * a_sl * v)
-            jp[3 * k] = _mat_vec(base, du)
-            jp[3 * k + 1] = _mat_vec(base, dv)
-            jp[3 * k + 2] = _mat_vec(base, (g * u, g * v, sinc))  # p_k is linear in s
-            if jz is not None:
-                zu, zv = _rotated_vector_derivatives(u, v, sinc, g, c, a_sl, g_sl, tip_z)
-                jz[3 * k] = _mat_vec(base, zu)
-                jz[3 * k + 1] = _mat_vec(base, zv)
-                jz[3 * k + 2] = (0.0, 0.0, 0.0)
-                tip_z = _mat_vec(r, tip_z)
-            rr = _mat_vec(r, tip_r)
-            tip_r = (s * g * u + rr[0], s * g * v + rr[1], s * sinc + rr[2])
-        return position, direction, jp, jz
+            dx, dy, dz = px - ex, py - ey, pz - ez
+            # Angular velocity per du and dv in the segment's base frame, then in the base frame.
+            lu0, lu1, lu2 = -h * u * v, 1.0 - h * v * v, -g * v
+            lv0, lv1, lv2 = h * u * u - 1.0, h * u * v, g * u
+            wu = (a00 * lu0 + a01 * lu1 + a02 * lu2, a10 * lu0 + a11 * lu1 + a12 * lu2,
+                  a20 * lu0 + a21 * lu1 + a22 * lu2)
+            wv = (a00 * lv0 + a01 * lv1 + a02 * lv2, a10 * lv0 + a11 * lv1 + a12 * lv2,
+                  a20 * lv0 + a21 * lv1 + a22 * lv2)
+            # The segment's own end: dp_k/du = s (g_sl u^2 + g, g_sl u v, a_sl u), dp_k/ds = p_k / s.
+            su0, su1, su2 = s * (g_sl * u * u + g), s * g_sl * u * v, s * a_sl * u
+            sv0, sv1, sv2 = s * g_sl * u * v, s * (g_sl * v * v + g), s * a_sl * v
+            ss0, ss1, ss2 = g * u, g * v, sinc
+            jp.append((a00 * su0 + a01 * su1 + a02 * su2 + wu[1] * dz - wu[2] * dy,
+                       a10 * su0 + a11 * su1 + a12 * su2 + wu[2] * dx - wu[0] * dz,
+                       a20 * su0 + a21 * su1 + a22 * su2 + wu[0] * dy - wu[1] * dx))
+            jp.append((a00 * sv0 + a01 * sv1 + a02 * sv2 + wv[1] * dz - wv[2] * dy,
+                       a10 * sv0 + a11 * sv1 + a12 * sv2 + wv[2] * dx - wv[0] * dz,
+                       a20 * sv0 + a21 * sv1 + a22 * sv2 + wv[0] * dy - wv[1] * dx))
+            jp.append((a00 * ss0 + a01 * ss1 + a02 * ss2, a10 * ss0 + a11 * ss1 + a12 * ss2,
+                       a20 * ss0 + a21 * ss1 + a22 * ss2))
+            jw.append(wu)
+            jw.append(wv)
+            jw.append((0.0, 0.0, 0.0))  # s stretches the arc; it does not turn the tip
+        return position, rotation, jp, jw
 
     def cables(self, q: Sequence[float]) -> list[float]:
         """Actuator cable path lengths (coupled through proximal segments)."""
@@ -322,29 +349,6 @@ class ChainModel:
             grad[3 * k + 1] = slope * v * inner - sigma * ds
             grad[3 * k + 2] = sigma
         return grad
-
-
-def _rotated_vector_derivatives(u, v, sinc, g, c, a_sl, g_sl, r):
-    """d(R r)/du and d(R r)/dv for a fixed vector r, R the segment rotation in (u, v).
-
-    R r = (r0 - g u w + sinc u r2, r1 - g v w + sinc v r2, -sinc w + c r2), w = u r0 + v r1,
-    with d(sinc)/du = a_sl u, dg/du = g_sl u, dc/du = -sinc u.
-    """
-    r0, r1, r2 = r
-    w = u * r0 + v * r1
-    common_u = -g_sl * u * w + a_sl * u * r2  # shared by both x and y rows along u
-    common_v = -g_sl * v * w + a_sl * v * r2
-    du = (
-        common_u * u - g * w - g * u * r0 + sinc * r2,
-        common_u * v - g * v * r0,
-        -a_sl * u * w - sinc * r0 - sinc * u * r2,
-    )
-    dv = (
-        common_v * u - g * u * r1,
-        common_v * v - g * w - g * v * r1 + sinc * r2,
-        -a_sl * v * w - sinc * r1 - sinc * v * r2,
-    )
-    return du, dv
 
 
 def tip_jacobian(robot: Robot, bends: Sequence[Bend]) -> np.ndarray:

@@ -85,6 +85,15 @@ def shape_slopes(theta: float) -> tuple[float, float]:
     return (cos - sinc) / t, (sinc - 2.0 * gfac) / t
 
 
+def rotation_slope(theta: float) -> float:
+    """h = (1 - sinc(theta)) / theta^2, the third factor of SO(3)'s left Jacobian (angular
+    velocity of a segment's tip frame per change of its bending vector); accurate to ~1e-13."""
+    if theta < _SERIES_BELOW:
+        t = theta * theta
+        return 1.0 / 6.0 - t / 120.0 * (1.0 - t / 42.0 * (1.0 - t / 72.0))
+    return (1.0 - math.sin(theta) / theta) / (theta * theta)
+
+
 def shape_factors_array(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """shape_factors for an array of bend angles (vectorized; same formulas and switch point)."""
     theta = np.asarray(theta, dtype=float)

@@ -21,10 +21,15 @@ from tdcr.kinematics.workspace import sample_feasible
 class SeedTable:
     """Feasible configurations indexed by a voxel hash of their tip positions."""
 
-    def __init__(self, limits: JointLimits, size: int = 30000, per_voxel: int = 4, seed: int = 0):
+    def __init__(self, limits: JointLimits, size: int = 30000, per_voxel: int = 4, seed: int = 0,
+                 per_voxel_pose: int = 24):
         rng = np.random.default_rng(seed)
         q = sample_feasible(limits, size, rng)
-        tips, _ = batch_forward(q[:, 0::3], q[:, 1::3], q[:, 2::3])
+        tips, rotations = batch_forward(q[:, 0::3], q[:, 1::3], q[:, 2::3])
+        self._q_array = q
+        self._tip_norms = (tips * tips).sum(axis=1)  # |t|^2, so |t - x|^2 = |t|^2 - 2 t.x + |x|^2
+        self._rotations = rotations.reshape(len(q), 9)
+        self._directions = np.ascontiguousarray(rotations[:, :, 2])
         span = tips.max(axis=0) - tips.min(axis=0)
         # Voxels sized so that an average occupied one holds a few samples; the tip set is
         # roughly a thick shell, so use the bounding box volume with a fill allowance.
@@ -35,11 +40,18 @@ class SeedTable:
         # Each cell holds (x, y, z, index) tuples so a lookup scores candidates without
         # indexing back into the table: this lookup is a third of a typical solve.
         self.cells: dict[tuple[int, int, int], list[tuple[float, float, float, int]]] = {}
+        # Pose lookups score more candidates per voxel (by position and orientation at once),
+        # so they keep more of them: indices into the arrays above.
+        self.pose_cells: dict[tuple[int, int, int], list[int]] = {}
         keys = np.floor(tips / self.voxel).astype(int).tolist()
         for index, (key, tip) in enumerate(zip(keys, tips.tolist())):
-            bucket = self.cells.setdefault(tuple(key), [])
+            key = tuple(key)
+            bucket = self.cells.setdefault(key, [])
             if len(bucket) < per_voxel:
                 bucket.append((tip[0], tip[1], tip[2], index))
+            pose_bucket = self.pose_cells.setdefault(key, [])
+            if len(pose_bucket) < per_voxel_pose:
+                pose_bucket.append(index)
         self._neighbourhood = [
             (i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
         ]
@@ -60,6 +72,42 @@ class SeedTable:
             for x, y, z, index in cells.get((cx + i, cy + j, cz + k), ())
         ]
         if len(scored) < count:
-            d2 = ((self._tips_array - np.asarray(target, dtype=float)) ** 2).sum(axis=1)
-            return [self.q[i] for i in np.argsort(d2)[:count].tolist()]
+            d2 = self._tip_norms - 2.0 * (self._tips_array @ np.asarray(target, dtype=float))
+            return [self.q[i] for i in _smallest(d2, count).tolist()]
         return [self.q[index] for _, index in heapq.nsmallest(count, scored)]
+
+    def nearest_pose(self, position: Sequence[float] | None, direction: Sequence[float] | None,
+                     rotation: Sequence[float] | None, length: float, count: int) -> list[list[float]]:
+        """Up to `count` stored configurations nearest a pose target, by
+        |dp|^2 + length^2 |dz|^2 (or |dR|^2 / 2 for a full rotation: both ~ length^2 angle^2).
+
+        With a position, only the samples in its voxel and the 26 around it are scored (all of
+        them when that neighbourhood is empty); without, every sample is (by direction).
+        """
+        if position is not None:
+            h = self.voxel
+            cx, cy, cz = (math.floor(c / h) for c in position)
+            cells = self.pose_cells
+            indices: list[int] = []
+            for i, j, k in self._neighbourhood:
+                indices.extend(cells.get((cx + i, cy + j, cz + k), ()))
+            pick = np.array(indices, dtype=np.intp) if len(indices) >= count else slice(None)
+            score = self._tip_norms[pick] - 2.0 * (self._tips_array[pick] @ np.asarray(position, dtype=float))
+        else:
+            pick = slice(None)
+            score = np.zeros(len(self.q))
+        # |R - R*|^2 / 2 = 3 - trace(R^T R*) and |z - z*|^2 = 2 - 2 z.z*: both a dot product.
+        if rotation is not None:
+            score -= length * length * (self._rotations[pick] @ np.asarray(rotation, dtype=float))
+        elif direction is not None:
+            score -= 2.0 * length * length * (self._directions[pick] @ np.asarray(direction, dtype=float))
+        chosen = _smallest(score, count)
+        return self._q_array[chosen if isinstance(pick, slice) else pick[chosen]].tolist()
+
+
+def _smallest(values: np.ndarray, count: int) -> np.ndarray:
+    """Indices of the `count` smallest values, smallest first (a partition, not a full sort)."""
+    if len(values) > count:
+        part = np.argpartition(values, count - 1)[:count]
+        return part[np.argsort(values[part])]
+    return np.argsort(values)
