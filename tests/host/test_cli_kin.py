@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import pathlib
 import subprocess
 import sys
 
@@ -65,22 +66,73 @@ def test_ik_round_trip_and_unreachable(capsys):
     assert report["reachable"] is True and report["error_m"] <= 1e-6
     np.testing.assert_allclose(report["tip"]["position"], target, atol=1e-6)
 
-    far = run_json(capsys, "ik", "--position", "1,0,0")
+    code, out, err = run(capsys, "ik", "--position", "1,0,0", "--json")
+    assert code == 1  # not reached: the nearest pose is printed all the same
+    assert err.startswith("tdcr: target not reached") and err.count("\n") == 1
+    far = json.loads(out)
     assert far["reachable"] is False
     assert far["error_m"] == pytest.approx(np.linalg.norm(np.array(far["tip"]["position"]) - [1, 0, 0]))
     assert far["within_limits"] is True
     assert all(0 <= x <= 0.150 for x in far["actuator_positions"])
 
 
+THREE = str(pathlib.Path(__file__).parents[1] / "system" / "three_segments.toml")
+
+
+def test_ik_position_and_direction_on_three_segments(capsys):
+    fk = run_json(capsys, "fk", "--robot", THREE, "--arc", "0.22,3,1", "--arc", "0.22,2,-1", "--arc", "0.22,4,2")
+    position, direction = fk["tip"]["position"], fk["tip"]["direction"]
+    np.testing.assert_allclose(direction, np.array(fk["tip"]["rotation"])[:, 2], atol=1e-15)
+    # Any length: the direction is normalized.
+    report = run_json(capsys, "ik", "--robot", THREE, "--position", ",".join(map(repr, position)),
+                      "--direction", ",".join(repr(3 * c) for c in direction))
+    _check_contract(report, 3, 9)
+    assert report["reachable"] is True and report["error_m"] <= 1e-6 and report["angle_error_rad"] <= 1e-6
+    np.testing.assert_allclose(report["tip"]["direction"], direction, atol=2e-6)
+    np.testing.assert_allclose(report["target"]["direction"], direction, atol=1e-12)
+    assert report["exact"] == "position"
+
+
+def test_ik_direction_only_and_full_rotation(capsys):
+    report = run_json(capsys, "ik", "--robot", "extended", "--direction", "0.3,-0.2,0.9")
+    assert report["reachable"] is True and report["angle_error_rad"] <= 1e-6
+    np.testing.assert_allclose(report["tip"]["direction"], np.array([0.3, -0.2, 0.9]) / np.linalg.norm([0.3, -0.2, 0.9]),
+                               atol=1e-6)
+    fk = run_json(capsys, "fk", "--robot", THREE, "--arc", "0.22,2,0.5", "--arc", "0.22,3,-2", "--arc", "0.22,1,1")
+    rotation = np.array(fk["tip"]["rotation"])
+    angle = math.acos((np.trace(rotation) - 1) / 2)
+    axis = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
+                     rotation[1, 0] - rotation[0, 1]]) / (2 * math.sin(angle))
+    report = run_json(capsys, "ik", "--robot", THREE, "--position", ",".join(map(repr, fk["tip"]["position"])),
+                      "--rotation", ",".join(repr(float(c)) for c in angle * axis))
+    assert report["reachable"] is True
+    np.testing.assert_allclose(report["tip"]["rotation"], rotation, atol=2e-6)
+
+
+def test_ik_two_segments_hold_what_exact_says(capsys):
+    # 4 DOF for a position and a direction: not both. Each choice holds its part exactly.
+    argv = ["ik", "--robot", "extended", "--position", "0.05,0.02,0.4", "--direction", "0,1,1", "--json"]
+    code, out, err = run(capsys, *argv)
+    held_position = json.loads(out)
+    assert code == 1 and "position held" in err
+    assert held_position["error_m"] <= 1e-6 and held_position["angle_error_rad"] > 0.01
+    code, out, err = run(capsys, *argv, "--exact", "direction")
+    held_direction = json.loads(out)
+    assert code == 1 and "direction held" in err
+    assert held_direction["angle_error_rad"] <= 1e-6 and held_direction["error_m"] > 1e-4
+
+
 def test_negative_values_are_values_not_options(capsys):
-    report = run_json(capsys, "ik", "--position", "-0.1,-0.02,0.18")
-    assert report["target"] == [-0.1, -0.02, 0.18]
+    code, out, _ = run(capsys, "ik", "--position", "-0.1,-0.02,0.18", "--json")
+    assert code in (0, 1) and json.loads(out)["target"]["position"] == [-0.1, -0.02, 0.18]
     assert run_json(capsys, "fk", "--arc", "0.22,3,-1.5")["arcs"][0]["phi"] == pytest.approx(-1.5)
 
 
 def test_text_output_without_json(capsys):
-    code, out, _ = run(capsys, "ik", "--position", "0.05,0,0.21")
-    assert code == 0 and "error" in out and "actuator" in out
+    code, out, _ = run(capsys, "ik", "--position", "0.05,0,0.21")  # off the 1-segment surface
+    assert code == 1 and "NOT reachable" in out and "actuator" in out and "tip direction" in out
+    code, out, _ = run(capsys, "ik", "--direction", "0.2,0,1")
+    assert code == 0 and "reachable; position error" in out
 
 
 def test_workspace_writes_the_plot_and_prints_extent(capsys, tmp_path):
@@ -114,6 +166,11 @@ BAD_INPUT = [
     (["ik", "--position", "0,0"], "expected 3 values"),
     (["ik", "--position", "0,x,0.2"], "numbers"),
     (["ik", "--position", "0,0,0.2", "--tolerance", "-1"], "tolerance"),
+    (["ik", "--position", "0,0,0.2", "--angle-tolerance", "0"], "angle-tolerance"),
+    (["ik"], "give a target"),
+    (["ik", "--direction", "0,0,0"], "must not be zero"),
+    (["ik", "--direction", "0,0,1", "--rotation", "0,0,0"], "one of --direction and --rotation"),
+    (["ik", "--direction", "0,1"], "expected 3 values"),
     (["fk", "--robot", "/no/such.toml", "--arc", "0.22,1,0"], "no such robot file"),
     (["workspace", "--out", "/no/such/dir/ws.png"], "does not exist"),
 ]

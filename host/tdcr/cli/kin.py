@@ -7,6 +7,7 @@ import json
 import math
 import pathlib
 import re
+import sys
 import time
 
 from tdcr.errors import UsageError
@@ -18,9 +19,19 @@ from tdcr.kinematics.chain import (
     forward,
 )
 from tdcr.kinematics.common import Arc, Bend, arc_to_bend, bend_to_arc
-from tdcr.kinematics.ik import DEFAULT_TOLERANCE, IKSolver
+from tdcr.kinematics.ik import DEFAULT_ANGLE_TOLERANCE, DEFAULT_TOLERANCE, IKSolver
+from tdcr.kinematics.ik.pose import EXACT_CHOICES, rotation_from_vector
 from tdcr.kinematics.limits import JointLimits
 from tdcr.robot import Robot, load_robot
+
+IK_EPILOG = """\
+exit status:
+  0  the target is reached within the tolerances
+  1  it is not: the nearest pose within every limit is printed (JSON too) and stderr says
+     how far off it is
+  2  bad input (an unparsable number, a zero direction, ...), nothing printed on stdout
+"""
+UNREACHABLE_EXIT = 1
 
 # Relative slack when checking an inextensible segment's given s against its length, so that
 # a value printed with 15 digits and read back is accepted.
@@ -52,14 +63,29 @@ def register(subparsers) -> None:
     fk.add_argument("--json", action="store_true", help="machine-readable output")
     fk.set_defaults(func=run_fk)
 
-    ik = sub.add_parser("ik", help="inverse kinematics for a tip position")
+    ik = sub.add_parser(
+        "ik", help="inverse kinematics for a tip position, direction or full pose",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=IK_EPILOG,
+    )
     _accept_negative_lists(ik)
     robot_option(ik)
-    ik.add_argument("--position", required=True, metavar="X,Y,Z", help="tip target (m)")
+    ik.add_argument("--position", metavar="X,Y,Z", help="tip position target in the base frame (m)")
+    ik.add_argument("--direction", metavar="DX,DY,DZ",
+                    help="tip direction target: the tip frame's z axis in the base frame (any length)")
+    ik.add_argument("--rotation", metavar="RX,RY,RZ",
+                    help="full tip orientation as an axis-angle vector in the base frame (rad); "
+                         "its z axis is the direction, so give one of --direction and --rotation")
+    ik.add_argument("--exact", choices=EXACT_CHOICES, default="position",
+                    help="what is met exactly when position and direction cannot both be (e.g. 2 "
+                         "inextensible segments have 4 DOF for 5 constraints); the other is met as "
+                         "closely as the robot allows (default position)")
     ik.add_argument(
         "--tolerance", type=float, default=DEFAULT_TOLERANCE, metavar="M",
         help=f"position tolerance for reachable (default {DEFAULT_TOLERANCE:g} m)",
     )
+    ik.add_argument("--angle-tolerance", type=float, default=DEFAULT_ANGLE_TOLERANCE, metavar="RAD",
+                    help=f"direction / orientation tolerance for reachable (default {DEFAULT_ANGLE_TOLERANCE:g} rad)")
     ik.add_argument("--json", action="store_true", help="machine-readable output")
     ik.set_defaults(func=run_ik)
 
@@ -139,7 +165,8 @@ def pose_report(robot: Robot, bends: list[Bend]) -> dict:
             {"s": a.s, "kappa": a.kappa, "phi": a.phi} for a in (bend_to_arc(b) for b in bends)
         ],
         "cables": cables,
-        "tip": {"position": [float(x) for x in tip[:3, 3]], "rotation": tip[:3, :3].tolist()},
+        "tip": {"position": [float(x) for x in tip[:3, 3]], "direction": [float(x) for x in tip[:3, 2]],
+                "rotation": tip[:3, :3].tolist()},
         "actuator_positions": limits.actuator_positions(cables),
         "within_limits": not violations,
         "violations": [v.message for v in violations],
@@ -165,6 +192,8 @@ def print_pose(report: dict, title: str) -> None:
     console.print(cables)
     x, y, z = report["tip"]["position"]
     console.print(f"tip position: ({x:.6f}, {y:.6f}, {z:.6f}) m")
+    dx, dy, dz = report["tip"]["direction"]
+    console.print(f"tip direction (z axis): ({dx:.6f}, {dy:.6f}, {dz:.6f})")
     for message in report["violations"]:
         console.print(f"[yellow]outside limits:[/yellow] {message}")
 
@@ -194,18 +223,48 @@ def run_fk(args: argparse.Namespace) -> int:
 
 def run_ik(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
-    target = parse_numbers(args.position, "--position", 3)
-    if not (args.tolerance > 0 and math.isfinite(args.tolerance)):
-        raise UsageError(f"--tolerance {args.tolerance}: expected a distance > 0 m")
-    result = IKSolver(robot).solve(target, tolerance=args.tolerance)
+    position = parse_numbers(args.position, "--position", 3) if args.position is not None else None
+    direction = parse_numbers(args.direction, "--direction", 3) if args.direction is not None else None
+    rotation = None
+    if args.rotation is not None:
+        rotation = rotation_from_vector(parse_numbers(args.rotation, "--rotation", 3))
+    if position is None and direction is None and rotation is None:
+        raise UsageError("give a target: --position X,Y,Z and/or --direction DX,DY,DZ (or --rotation RX,RY,RZ)")
+    if direction is not None and rotation is not None:
+        raise UsageError("give one of --direction and --rotation (a rotation fixes the direction)")
+    if direction is not None and math.hypot(*direction) < 1e-9:
+        raise UsageError(f"--direction {args.direction!r}: a direction must not be zero")
+    for option, value in (("--tolerance", args.tolerance), ("--angle-tolerance", args.angle_tolerance)):
+        if not (value > 0 and math.isfinite(value)):
+            raise UsageError(f"{option} {value}: expected a value > 0")
+    result = IKSolver(robot).solve_pose(position, direction, rotation, exact=args.exact,
+                                        tolerance=args.tolerance, angle_tolerance=args.angle_tolerance)
     report = pose_report(robot, result.bends)
-    report.update(reachable=result.reachable, error_m=result.error_m, target=target)
+    target = {"position": position,
+              "direction": None if direction is None else [c / math.hypot(*direction) for c in direction],
+              "rotation": None if rotation is None else [list(rotation[i:i + 3]) for i in (0, 3, 6)]}
+    report.update(
+        reachable=result.reachable, error_m=result.error_m, angle_error_rad=result.angle_error_rad,
+        exact=args.exact, target=target,
+    )
     if args.json:
         print(json.dumps(report))
     else:
-        print_pose(report, f"{robot.name}: inverse kinematics to {tuple(target)}")
+        print_pose(report, f"{robot.name}: inverse kinematics")
         verdict = "reachable" if result.reachable else "NOT reachable: nearest pose shown"
-        print(f"{verdict}; error {result.error_m:.3g} m")
+        print(f"{verdict}; position error {result.error_m:.3g} m, angle error "
+              f"{math.degrees(result.angle_error_rad):.3g} deg")
+    if not result.reachable:
+        both = position is not None and (direction is not None or rotation is not None)
+        held = f" ({args.exact} held exactly where it can be)" if both else ""
+        off = []
+        if position is not None:
+            off.append(f"position off by {result.error_m * 1000:.3f} mm")
+        if direction is not None or rotation is not None:
+            off.append(f"{'direction' if rotation is None else 'orientation'} by "
+                       f"{math.degrees(result.angle_error_rad):.3f} deg")
+        print(f"tdcr: target not reached{held}: {', '.join(off)}", file=sys.stderr)
+        return UNREACHABLE_EXIT
     return 0
 
 
