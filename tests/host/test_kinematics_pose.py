@@ -250,3 +250,21 @@ def test_position_only_solve_reports_the_direction_it_reached():
     result = solver.solve(tip[:3, 3])
     np.testing.assert_allclose(result.direction, forward(result.bends)[:3, 2], atol=1e-12)
     assert result.angle_error_rad == 0.0
+
+
+def test_local_solves_continue_the_given_shape_and_never_use_the_table(monkeypatch):
+    solver = IKSolver(EXTENDED)
+    monkeypatch.setattr(IKSolver, "seeds", property(lambda self: pytest.fail("the seed table was used")))
+    bends = [Bend(0.4, -0.3, 0.22), Bend(-0.6, 0.5, 0.22)]
+    tip = forward(bends)
+    # A small step of position and direction from the present shape: met, close to it.
+    nudged = [Bend(0.41, -0.3, 0.22), Bend(-0.6, 0.51, 0.22)]
+    goal = forward(nudged)
+    result = solver.solve_pose(goal[:3, 3], direction=goal[:3, 2], initial=bends, local=True)
+    assert result.reachable
+    assert max(abs(a - b) for a, b in zip(flatten(result.bends), flatten(nudged))) < 1e-5
+    # Out of reach: the nearest pose from here, still without the table.
+    far = solver.solve(tip[:3, 3] * 3, initial=bends, local=True)
+    assert not far.reachable and solver.limits.feasible(flatten(far.bends))
+    with pytest.raises(ValueError, match="initial"):
+        solver.solve_pose(goal[:3, 3], direction=goal[:3, 2], local=True)

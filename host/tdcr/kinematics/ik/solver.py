@@ -28,7 +28,10 @@ from tdcr.robot import Robot
 DEFAULT_TOLERANCE = 1e-6  # m
 DEFAULT_ANGLE_TOLERANCE = 1e-6  # rad
 # Attempts that end nearest the target get the held-part refinement when the whole is not met.
-_PRIORITY_STARTS = 3
+_PRIORITY_STARTS = 2
+# After this many failed attempts at a pose, check whether its position or orientation alone is
+# out of reach (then so is the whole, and further attempts would only fail slowly).
+_CHECK_PARTS_AFTER = 2
 _PLAIN_SEEDS = 2  # full-orientation targets: table seeds tried as they are before the others
 _SECONDARY_ITERATIONS = 30  # for the part not held: it converges linearly, the last steps gain little
 # Iterations an attempt may take to cut its error by 4 before the next guess is tried.
@@ -104,15 +107,22 @@ class IKSolver:
         tolerance: float = DEFAULT_TOLERANCE,
         max_attempts: int = 8,
         max_iterations: int = 60,
+        local: bool = False,
     ) -> IKResult:
-        """Joints placing the tip at `target` (m, base frame), or the nearest feasible pose."""
+        """Joints placing the tip at `target` (m, base frame), or the nearest feasible pose.
+
+        local: search only from `initial` (no closed form, no seed table), so the answer
+        continues the given shape (jogging, paths) and never jumps to another branch of
+        solutions; an unmet target then gives the nearest pose from there."""
         target = tuple(float(c) for c in target)
         if len(target) != 3 or not all(math.isfinite(c) for c in target):
             raise ValueError("target must be 3 finite coordinates")
         guesses: list[list[float]] = []
         if initial is not None:
             guesses.append(self._feasible_start(flatten(initial)))
-        if len(self.robot.segments) == 1:
+        if local and initial is None:
+            raise ValueError("a local solve needs an initial shape")
+        if len(self.robot.segments) == 1 and not local:
             seg = self.robot.segments[0]
             guess = single_segment_bend(target, None if seg.extensible else seg.length)
             guesses.append(self._feasible_start(guess))
@@ -122,7 +132,7 @@ class IKSolver:
         table_used = False
         while attempts < max_attempts:
             if not guesses:
-                if table_used:
+                if table_used or local:
                     break
                 table_used = True
                 first_table = len(tried)
@@ -190,6 +200,7 @@ class IKSolver:
         angle_tolerance: float = DEFAULT_ANGLE_TOLERANCE,
         max_attempts: int = 12,
         max_iterations: int = 60,
+        local: bool = False,
     ) -> IKResult:
         """Joints putting the tip at a position and/or pointing it along a direction (its z axis)
         or turning it to a full rotation, within every limit.
@@ -199,12 +210,14 @@ class IKSolver:
         direction's 5), `exact` chooses what is held: "position" (the direction as close as the
         robot can while the position is met) or "direction" (likewise the other way round). If
         even that part is out of reach, its nearest feasible pose is returned. Raises
-        ValueError for a malformed target.
+        ValueError for a malformed target. local: as for solve(), search only from `initial`.
         """
         target = PoseTarget.make(position, direction, rotation, exact)
+        if local and initial is None:
+            raise ValueError("a local solve needs an initial shape")
         if target.orientation is None:
             return self.solve(target.position, initial=initial, tolerance=tolerance,
-                              max_attempts=max_attempts, max_iterations=max_iterations)
+                              max_attempts=max_attempts, max_iterations=max_iterations, local=local)
         problem = PoseProblem(self.model, self.limits.free, target, self.orientation_length)
 
         def met(evaluation) -> bool:
@@ -214,8 +227,9 @@ class IKSolver:
         tried: list[PoseRefinement] = []
         iterations = attempts = 0
         table_errors = []  # of attempts from the seed table: independent starts
+        alone = None  # the nearest pose of a part that is out of reach by itself
         under_actuated = len(self.limits.free) < target.constraint_count()
-        for guess, from_table in self._pose_guesses(target, initial, max_attempts):
+        for guess, from_table in self._pose_guesses(target, initial, max_attempts, local):
             if attempts >= max_attempts:
                 break
             attempts += 1
@@ -225,6 +239,12 @@ class IKSolver:
             if met(result.evaluation):
                 return self._pose_result(result, target, True, iterations, attempts)
             tried.append(result)
+            if attempts == _CHECK_PARTS_AFTER and target.position is not None:
+                # Most reachable targets are met by now. If either part alone is out of reach,
+                # so is the whole: skip the remaining attempts (each would fail slowly).
+                alone = self._part_out_of_reach(target, tried, tolerance, angle_tolerance, local)
+                if alone is not None:
+                    break
             # Attempts ending on the same plateau mean the target is out of reach, when the robot
             # has fewer degrees of freedom than the target constraints (2 inextensible segments
             # for a position and direction: 4 for 5): such a target is met only where FK made it,
@@ -250,11 +270,18 @@ class IKSolver:
             return evaluation.angle_error if held == "position" else evaluation.position_error
 
         tried.sort(key=lambda r: r.cost)
+        starts = tried[:_PRIORITY_STARTS]
+        if alone is not None:
+            part, nearest = alone
+            if part == held:  # out of reach by itself: its nearest pose is the answer
+                iterations += nearest.iterations
+                return self._pose_result(nearest, target, False, iterations, attempts)
+            starts = [nearest] + starts[:1]
         best = None
         seen: list[list[float]] = []
-        for start in tried[:_PRIORITY_STARTS]:
+        for start in starts:
             first = self._meet_held(problem, target, held, held_met, start.q, tolerance, angle_tolerance,
-                                    max_iterations)
+                                    max_iterations, local)
             iterations += first.iterations
             if any(max(abs(a - b) for a, b in zip(first.q, q)) < 1e-9 for q in seen):
                 continue  # the same place as an earlier start: the same answer
@@ -271,13 +298,29 @@ class IKSolver:
                 best = final
         return self._pose_result(best, target, met(best.evaluation), iterations, attempts)
 
+    def _part_out_of_reach(self, target, tried, tolerance, angle_tolerance, local):
+        """(part, its nearest pose) for the position or the orientation when that part alone is
+        out of reach, else None."""
+        best = min(tried, key=lambda r: r.cost)
+        problem = PoseProblem(self.model, self.limits.free, target, self.orientation_length)
+        position = self.solve(target.position, initial=unflatten(best.q), tolerance=tolerance, local=local)
+        if not position.reachable:
+            q = flatten(position.bends)
+            return "position", PoseRefinement(q, problem.evaluate(q), 0.0, position.iterations, True)
+        orientation = self.solve_pose(direction=target.direction, rotation=target.rotation,
+                                      initial=unflatten(best.q), angle_tolerance=angle_tolerance, local=local)
+        if not orientation.reachable:
+            q = flatten(orientation.bends)
+            return "orientation", PoseRefinement(q, problem.evaluate(q), 0.0, orientation.iterations, True)
+        return None
+
     def _meet_held(self, problem, target, held, held_met, q, tolerance, angle_tolerance,
-                   max_iterations) -> PoseRefinement:
+                   max_iterations, local=False) -> PoseRefinement:
         """From q, a configuration meeting the held part (or nearest to it): the position solver
         warm-started at q for a position, for an orientation the distal segment pointed and a
         refinement of the orientation alone."""
         if held == "position":
-            found = self.solve(target.position, initial=unflatten(q), tolerance=tolerance)
+            found = self.solve(target.position, initial=unflatten(q), tolerance=tolerance, local=local)
             start = flatten(found.bends)
             evaluation = problem.evaluate(start)
             return PoseRefinement(start, evaluation, 0.0, found.iterations)
@@ -289,7 +332,7 @@ class IKSolver:
             return found
         # Stuck short of it (a limit in the way): the orientation alone, solved from scratch.
         alone = self.solve_pose(direction=target.direction, rotation=target.rotation, initial=unflatten(q),
-                                angle_tolerance=angle_tolerance)
+                                angle_tolerance=angle_tolerance, local=local)
         q_alone = flatten(alone.bends)
         evaluation = problem.evaluate(q_alone)
         if evaluation.angle_error < found.evaluation.angle_error:
@@ -310,13 +353,15 @@ class IKSolver:
         return self._result(refinement.q, e.position, e.rotation, e.position_error, e.angle_error,
                             reachable, iterations, attempts, target.exact)
 
-    def _pose_guesses(self, target: PoseTarget, initial, count: int):
+    def _pose_guesses(self, target: PoseTarget, initial, count: int, local: bool = False):
         """Initial guesses, best first, made one at a time (most solves need only the first):
         the warm start, closed forms, then the seed table's nearest poses."""
         if initial is not None:
             start = self._feasible_start(flatten(initial))
             yield start, False
             yield self._feasible_start(self._point_last_segment(start, target.direction)), False
+        if local:
+            return
         if target.position is None:
             yield self._feasible_start(self._even_bend(target.direction)), False
         elif len(self.robot.segments) == 1:
