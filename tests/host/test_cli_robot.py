@@ -189,7 +189,7 @@ def test_validate_tracker_export_against_a_reference(tmp_path, capsys):
     assert result["n"] == 10 and "y" not in result
 
 
-def test_jog_through_a_pipe_moves_and_explains_unreachable_targets(monkeypatch, capsys):
+def test_jog_through_a_pipe_slides_along_the_boundary_and_arrows_do_not_quit(monkeypatch, capsys):
     fake = FakeController(time_scale=SCALE).start()
     try:
         _jog_session(fake, monkeypatch, capsys)
@@ -209,10 +209,12 @@ def _jog_session(fake, monkeypatch, capsys):
 
     def type_keys():
         time.sleep(0.8)
-        for key in ("r", "+", "d", "d"):  # +z is out of reach: the segment cannot stretch
-            os.write(write_fd, key.encode())
-            time.sleep(0.1)
-        time.sleep(1.0)
+        # +z from straight is out of reach (the segment cannot stretch); then double the speed and
+        # the step, and two taps toward +x: a letter, then an arrow (which must not quit).
+        for key in (b"r", b"+", b"d", b"\x1b[C"):
+            os.write(write_fd, key)
+            time.sleep(1.0)
+        time.sleep(0.5)
         os.write(write_fd, b"q")
 
     threading.Thread(target=type_keys, daemon=True).start()
@@ -221,11 +223,12 @@ def _jog_session(fake, monkeypatch, capsys):
     os.close(read_fd)
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert "unreachable: target (0.0000, 0.0000, 0.2250) m is outside" in out.out
-    assert "step 10.0 mm" in out.out
-    # Two 10 mm steps in +x, each onto the nearest point of the segment's curved workspace.
-    assert re.search(r"target    x \+0\.0(19|20)\d  y \+0\.0000", out.out)
-    assert "nearest reachable point" in out.out
+    assert "out of reach: sliding along the workspace boundary" in out.out
+    assert "speed x2" in out.out and "step 10.00 mm" in out.out
+    # Two 10 mm taps in +x, along the segment's curved workspace (y stays 0).
+    last = out.out.rsplit("tdcr jog", 1)[1]
+    assert re.search(r"tip       x \+0\.0(19|20)\d  y \+0\.0000", last), last
+    assert "motion    still" in last
     assert "controller 0 (segment 0): ARMED" in out.out
     assert fake.state == DISARMED
     # It really moved: the last setpoints bend the segment toward +x.

@@ -99,10 +99,11 @@ def register(subparsers) -> None:
                         help="rows per second on the robot's clock (default 20)")
     record.set_defaults(func=run_record)
 
-    jog = subparsers.add_parser("jog", help="interactive: move the tip with keys")
+    jog = subparsers.add_parser("jog", help="interactive: move the tip with keys (held keys move continuously)")
     _common(jog)
-    jog.add_argument("--step", type=float, default=5.0, metavar="MM", help="initial step (default 5 mm)")
     _stream_options(jog)
+    from tdcr.cli.jog_screen import add_jog_options
+    add_jog_options(jog)
     jog.set_defaults(func=run_jog)
 
     validate = subparsers.add_parser("validate", help="RMSE (seed Eq. 8) of measured vs desired tip paths")
@@ -601,29 +602,24 @@ def run_record(args) -> int:
 
 
 def run_jog(args) -> int:
+    from tdcr.cli.jog_screen import jog_settings, run_jog_session
     from tdcr.motion import KinematicModel
-    from tdcr.motion.jog import JogFeed, KeyReader, controller_lines
-    if not 0 < args.step <= 50:
-        raise UsageError("--step must be in (0, 50] mm")
+    from tdcr.motion.jog import controller_lines
+    settings = jog_settings(args)
     robot = _robot(args)
     with _connect(args) as link:
         _check_robot_matches(robot, link)
         model = KinematicModel(robot, link.segments)
         _refuse_unless_ready(link, args.arm, "jog")
         streamer = _start_streamer(args, link, model)
-        keys = KeyReader(sys.stdin.fileno())
-        feed = JogFeed(model, _measured_cables(link, model), keys, sys.stdout,
-                       status=lambda: controller_lines(link), speed_scale=args.speed_scale,
-                       step=args.step / 1000.0)
         recorder = _Recorder(args.record, link, model, robot.name, 20.0) if args.record else None
         try:
-            feed.draw(force=True)
-            streamer.stream(feed, on_progress=(lambda p: recorder.sample(p.robot_time)) if recorder else None)
+            run_jog_session(model, streamer, _measured_cables(link, model), settings, args.speed_scale,
+                            sys.stdin.fileno(), sys.stdout, controllers=lambda: controller_lines(link),
+                            on_progress=(lambda p: recorder.sample(p.robot_time)) if recorder else None)
         finally:
-            keys.close()
             if recorder is not None:
                 recorder.close()
-        feed.draw(force=True)
         _finish_motion(link)
     return 0
 

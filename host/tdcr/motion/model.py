@@ -55,6 +55,7 @@ class KinematicModel:
         self.cable_min = np.array(self._ik.limits.cable_min, dtype=float)
         self.cable_max = np.array(self._ik.limits.cable_max, dtype=float)
         self.speed_max = np.full(self.actuator_count, robot.actuator.max_speed)
+        self.acceleration_max = np.full(self.actuator_count, robot.actuator.acceleration_limit)
         for index, info in (segment_infos or {}).items():
             if index >= len(self.slices):
                 continue
@@ -80,11 +81,21 @@ class KinematicModel:
 
     def tip_from_cables(self, cables: Sequence[float]) -> np.ndarray:
         """Tip position, m, of the shape these cable lengths give."""
+        return self.tip_frame_from_cables(cables)[:3, 3].copy()
+
+    def tip_frame_from_cables(self, cables: Sequence[float]) -> np.ndarray:
+        """4x4 tip frame (position; rotation, whose z column is the tip direction) of the shape
+        these cable lengths give."""
         try:
             bends = bends_from_cables(self.robot, list(map(float, cables)))
         except ValueError as exc:
             raise MotionError(f"cable lengths {list(cables)} give no shape: {exc}") from None
-        return forward(bends)[:3, 3].copy()
+        return forward(bends)
+
+    @property
+    def solver(self) -> IKSolver:
+        """The IK solver behind solve() (its limits, seed table, pose and local solves)."""
+        return self._ik
 
     def prepare_ik(self) -> None:
         """Build the IK seed table now (about 0.5 s for 3 segments). A solve builds it the first time
