@@ -93,6 +93,63 @@ def test_unreachable_target_is_refused_with_the_nearest_reachable_tip(fake, caps
     assert not fake.setpoints
 
 
+def _final_cables(fake):
+    return np.array(fake.setpoints[-1][2])
+
+
+def test_move_by_direction_arc_cables_and_one_actuator(fake, capsys):
+    assert tdcr(fake, "home") == 0
+    model = KinematicModel(load_robot("prototype"))
+    # A direction alone: one segment's direction fixes its bend.
+    bent = model.cables_from_arcs([Arc(0.22, 3.0, 0.8)])
+    direction = model.tip_frame_from_cables(bent)[:3, 2]
+    code = tdcr(fake, "move", "--robot", "prototype", "--direction", ",".join(f"{v:.9f}" for v in direction), "--arm")
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    np.testing.assert_allclose(_final_cables(fake), bent, atol=2e-5)
+    # --arc: the shape itself.
+    shape = model.cables_from_arcs([Arc(0.22, 2.0, -1.0)])
+    assert tdcr(fake, "move", "--robot", "prototype", "--arc", "0.22,2,-1", "--arm") == 0, capsys.readouterr().err
+    np.testing.assert_allclose(_final_cables(fake), shape, atol=2e-5)
+    # --cables: lengths given.
+    lengths = model.cables_from_arcs([Arc(0.22, 1.0, 2.0)])
+    assert tdcr(fake, "move", "--robot", "prototype", "--cables", ",".join(f"{v:.9f}" for v in lengths),
+                "--arm") == 0, capsys.readouterr().err
+    np.testing.assert_allclose(_final_cables(fake), lengths, atol=2e-5)
+    # --actuator N --to MM: only that one moves, to that position along its stroke.
+    assert tdcr(fake, "move", "--robot", "prototype", "--actuator", "2", "--to", "80", "--arm") == 0, \
+        capsys.readouterr().err
+    final = _final_cables(fake)
+    assert final[1] == pytest.approx(0.22 + 0.075 - 0.080, abs=2e-5)
+    np.testing.assert_allclose(final[[0, 2]], lengths[[0, 2]], atol=2e-5)
+    assert fake.state == DISARMED and not fake.faults
+
+
+def test_move_direction_out_of_reach_is_refused_naming_the_nearest(fake, capsys):
+    fake.faults = 0
+    assert tdcr(fake, "move", "--robot", "prototype", "--direction", "0,0,-1", "--arm") == 4
+    err = capsys.readouterr().err
+    assert "deg from the nearest one the robot can point" in err and err.count("\n") == 1
+    assert not fake.setpoints
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    ([], "give a target"),
+    (["--position", "0,0,0.2", "--arc", "0.22,1,0"], "one kind of target"),
+    (["--actuator", "2"], "go together"),
+    (["--actuator", "4", "--to", "10"], "actuators 1..3"),
+    (["--actuator", "1", "--to", "151"], "within its stroke"),
+    (["--direction", "0,0,0"], "must not be zero"),
+    (["--arc", "0.22,9,0", "--arc", "0.22,1,0"], "one --arc"),
+    (["--cables", "0.2,0.2"], "expected 3 values"),
+    (["--direction", "0,0,1", "--angle-tolerance", "0"], "angle-tolerance"),
+])
+def test_move_target_usage_errors(fake, capsys, argv, fragment):
+    assert tdcr(fake, "move", "--robot", "prototype", *argv) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1
+
+
 def _interrupt(*_args, **_kwargs):
     raise KeyboardInterrupt
 

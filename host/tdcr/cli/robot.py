@@ -70,9 +70,11 @@ def register(subparsers) -> None:
     home.add_argument("--no-wait", action="store_true", help="return once homing has started")
     home.set_defaults(func=run_home)
 
-    move = subparsers.add_parser("move", help="move the tip to a position (straight line through IK)")
+    move = subparsers.add_parser("move", help="move the tip to a position and/or direction, a shape (--arc), "
+                                              "cable lengths, or one actuator (bring-up)")
     _common(move)
-    move.add_argument("--position", required=True, metavar="X,Y,Z", help="tip target in the base frame (m)")
+    from tdcr.cli.move_targets import add_move_target_options
+    add_move_target_options(move)
     move.add_argument("--path", choices=("line", "joint"), default="line",
                       help="line: straight tip line (default); joint: straight in cable space")
     move.add_argument("--profile", choices=("min-jerk", "trapezoid"), default="min-jerk")
@@ -337,16 +339,6 @@ def _finish_motion(link) -> None:
     print("disarmed: the lead screws hold the pose (`tdcr arm` or --arm before the next motion)")
 
 
-def _parse_position(text: str) -> np.ndarray:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise UsageError(f"--position {text!r}: expected X,Y,Z in m") from None
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise UsageError(f"--position {text!r}: expected 3 finite numbers X,Y,Z in m")
-    return np.array(values)
-
-
 def _run_stream(args, link, model, trajectory, target_tip, robot_name) -> int:
     streamer = _start_streamer(args, link, model)
     recorder = _Recorder(args.record, link, model, robot_name, 20.0) if args.record else None
@@ -525,24 +517,17 @@ def run_home(args) -> int:
 
 
 def run_move(args) -> int:
-    from tdcr.motion import KinematicModel, joint_move, line_move, make_profile
-    target = _parse_position(args.position)
+    from tdcr.cli.move_targets import parse_move_target, plan_move
+    from tdcr.motion import KinematicModel, make_profile
     robot = _robot(args)
+    target = parse_move_target(args, robot)
     with _connect(args) as link:
         _check_robot_matches(robot, link)
         model = KinematicModel(robot, link.segments)
         _refuse_unless_ready(link, args.arm, "move")
         start = _measured_cables(link, model)
-        profile = make_profile(args.profile)
-        tolerance = args.tolerance / 1000.0
-        if args.path == "line":
-            trajectory = line_move(model, start, target, args.speed_scale, profile, goal_tolerance=tolerance)
-        else:
-            outcome = model.solve(target, near_cables=start)
-            if not outcome.reachable and outcome.error > tolerance:
-                raise MotionError(outcome.reason(target))
-            trajectory = joint_move(model, start, outcome.cables, args.speed_scale, profile)
-        return _run_stream(args, link, model, trajectory, target, robot.name)
+        trajectory, target_tip = plan_move(target, model, start, args, make_profile(args.profile))
+        return _run_stream(args, link, model, trajectory, target_tip, robot.name)
 
 
 def run_play(args) -> int:

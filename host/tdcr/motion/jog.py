@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import collections
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -51,8 +52,12 @@ MODE_TITLES = {
 AXES = {"+x": (0, 1.0), "-x": (0, -1.0), "+y": (1, 1.0), "-y": (1, -1.0), "+z": (2, 1.0), "-z": (2, -1.0)}
 MESSAGES_KEPT = 4
 MIN_SPEED_FACTOR, MAX_SPEED_FACTOR = 1 / 16, 8.0
-# The planner's beat on the robot's clock (also its longest step when it is not woken by a key).
-PLAN_PERIOD = 0.02  # s
+# The planner's beat on the robot's clock. A key wakes it at once; between keys the feed
+# extrapolates its targets, so a slower beat only costs CPU the streaming thread needs more.
+PLAN_PERIOD = 0.05  # s
+# While jogging, a thread waiting for Python's GIL gets it within this (the default 5 ms is half a
+# 4x sim's setpoint lead): the streamer must never wait for the planner's arithmetic.
+GIL_SWITCH_INTERVAL = 0.001  # s
 # How far ahead of a published target the feed extrapolates it, at most (robot s).
 EXTRAPOLATE_MAX = 0.1
 # Plan the wanted motion at most at this share of the actuators' limit: the generator keeps the
@@ -357,7 +362,7 @@ class JogPlanner:
 
     def step(self) -> None:
         now = self.clock.now()
-        dt = min(max(now - self._last_time, 0.0), 4 * PLAN_PERIOD)
+        dt = min(max(now - self._last_time, 0.0), 2 * PLAN_PERIOD)
         self._last_time = now
         snap = self.command.snapshot()
         if snap.generation != self._generation:
@@ -596,11 +601,17 @@ class JogSession:
         self.controllers = controllers
 
     def start(self) -> None:
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch_interval, GIL_SWITCH_INTERVAL))
         self.planner.start()
 
     def close(self) -> None:
         self.command.request_quit()
         self.planner.stop()
+        self.feed.generator.close()  # ruckig's objects go now, not at interpreter exit
+        if getattr(self, "_switch_interval", None) is not None:
+            sys.setswitchinterval(self._switch_interval)
+            self._switch_interval = None
 
     def view(self) -> JogView:
         """A consistent picture for the screen (key thread: FK of the cables, no IK)."""

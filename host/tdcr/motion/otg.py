@@ -100,6 +100,10 @@ class CableGenerator:
         self._set_current(self.state)
         return self.state
 
+    def close(self) -> None:
+        """Drop the ruckig objects (the state stays readable)."""
+        self._otg = self._input = self._output = None
+
     def hold(self, position: np.ndarray) -> None:
         """Restart at rest at position (after the controllers were told to hold there)."""
         self.state = CableState(np.asarray(position, dtype=float).copy(), np.zeros(len(position)),
