@@ -155,7 +155,7 @@ def run_new_jog(state, robot) -> dict:
         link.stop_all(estop=False)
         # The held key's tip speed, commanded and measured, in its steady part (after the first
         # auto-repeat has taken over from the tap, before the release).
-        t0 = hold_window[0]
+        t0 = hold_window[0] if hold_window else float("inf")
         window = (t0 + 1.0, t0 + HOLD - 0.2)
         commanded = _commanded_tips(log, model, window)
         sensed = [(t, model.tip_from_cables(c)) for t, c in measured if window[0] <= t <= window[1]]

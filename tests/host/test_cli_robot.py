@@ -97,6 +97,11 @@ def _final_cables(fake):
     return np.array(fake.setpoints[-1][2])
 
 
+# A move ends once the measured cables are within the streamer's settle tolerance (0.1 mm) of the
+# end; when the host runs late, the last setpoint sent can still be short of it by as much.
+SETTLED = 2e-4
+
+
 def test_move_by_direction_arc_cables_and_one_actuator(fake, capsys):
     assert tdcr(fake, "home") == 0
     model = KinematicModel(load_robot("prototype"))
@@ -106,22 +111,22 @@ def test_move_by_direction_arc_cables_and_one_actuator(fake, capsys):
     code = tdcr(fake, "move", "--robot", "prototype", "--direction", ",".join(f"{v:.9f}" for v in direction), "--arm")
     out = capsys.readouterr()
     assert code == 0, out.err
-    np.testing.assert_allclose(_final_cables(fake), bent, atol=2e-5)
+    np.testing.assert_allclose(_final_cables(fake), bent, atol=SETTLED)
     # --arc: the shape itself.
     shape = model.cables_from_arcs([Arc(0.22, 2.0, -1.0)])
     assert tdcr(fake, "move", "--robot", "prototype", "--arc", "0.22,2,-1", "--arm") == 0, capsys.readouterr().err
-    np.testing.assert_allclose(_final_cables(fake), shape, atol=2e-5)
+    np.testing.assert_allclose(_final_cables(fake), shape, atol=SETTLED)
     # --cables: lengths given.
     lengths = model.cables_from_arcs([Arc(0.22, 1.0, 2.0)])
     assert tdcr(fake, "move", "--robot", "prototype", "--cables", ",".join(f"{v:.9f}" for v in lengths),
                 "--arm") == 0, capsys.readouterr().err
-    np.testing.assert_allclose(_final_cables(fake), lengths, atol=2e-5)
+    np.testing.assert_allclose(_final_cables(fake), lengths, atol=SETTLED)
     # --actuator N --to MM: only that one moves, to that position along its stroke.
     assert tdcr(fake, "move", "--robot", "prototype", "--actuator", "2", "--to", "80", "--arm") == 0, \
         capsys.readouterr().err
     final = _final_cables(fake)
-    assert final[1] == pytest.approx(0.22 + 0.075 - 0.080, abs=2e-5)
-    np.testing.assert_allclose(final[[0, 2]], lengths[[0, 2]], atol=2e-5)
+    assert final[1] == pytest.approx(0.22 + 0.075 - 0.080, abs=SETTLED)
+    np.testing.assert_allclose(final[[0, 2]], lengths[[0, 2]], atol=SETTLED)
     assert fake.state == DISARMED and not fake.faults
 
 
