@@ -27,7 +27,7 @@ sys.path.insert(0, str(REPO / "host"))
 sys.path.insert(0, str(REPO / "bench"))
 
 from tdcr import protocol, sim  # noqa: E402
-from tdcr.errors import MotionError  # noqa: E402
+from tdcr.errors import TdcrError  # noqa: E402
 from tdcr import robot as robot_description  # noqa: E402
 from tdcr.cli.jog_screen import JOG_LEAD, handle_key  # noqa: E402
 from tdcr.kinematics import Arc  # noqa: E402
@@ -72,6 +72,9 @@ class SentLog:
 
 def _ready(state):
     link = RobotLink.connect(state.connections, timeout=5.0)
+    link.telemetry.wait(lambda t: all(c.component_id in t.heartbeats for c in link.controllers), 2.0)
+    link.stop_all(estop=False)
+    link.clear_faults()  # a run before may have stopped on a starved host
     link.home(HOME_METHOD_CURRENT)
     link.telemetry.wait(lambda t: all(not link.fault_flags(c) & protocol.TDCR_FAULT_NOT_HOMED
                                       for c in link.controllers), 5.0)
@@ -145,7 +148,7 @@ def run_new_jog(state, robot) -> dict:
         late = 0
         try:
             late = streamer.stream(session.feed).late_ticks
-        except MotionError as exc:  # a starved host: report it with what was measured up to then
+        except TdcrError as exc:  # a starved host: report it with what was measured up to then
             problem = str(exc)
         finally:
             session.close()
@@ -213,7 +216,7 @@ def run_previous_jog(state, robot) -> dict:
         problem = ""
         try:
             streamer.stream(feed)
-        except MotionError as exc:
+        except TdcrError as exc:
             problem = str(exc)
         finally:
             os.close(write_fd)
