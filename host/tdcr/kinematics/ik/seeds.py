@@ -76,6 +76,12 @@ class SeedTable:
             return [self.q[i] for i in _smallest(d2, count).tolist()]
         return [self.q[index] for _, index in heapq.nsmallest(count, scored)]
 
+    def distance(self, target: Sequence[float]) -> float:
+        """Distance from the target to the nearest stored tip (m): far beyond the samples' spacing
+        (a voxel) means the target is most likely outside the workspace."""
+        d2 = self._tip_norms - 2.0 * (self._tips_array @ np.asarray(target, dtype=float))
+        return math.sqrt(max(float(d2.min()) + float(np.dot(target, target)), 0.0))
+
     def nearest_pose(self, position: Sequence[float] | None, direction: Sequence[float] | None,
                      rotation: Sequence[float] | None, length: float, count: int) -> list[list[float]]:
         """Up to `count` stored configurations nearest a pose target, by

@@ -31,7 +31,7 @@ DEFAULT_ANGLE_TOLERANCE = 1e-6  # rad
 _PRIORITY_STARTS = 2
 # After this many failed attempts at a pose, check whether its position or orientation alone is
 # out of reach (then so is the whole, and further attempts would only fail slowly).
-_CHECK_PARTS_AFTER = 2
+_CHECK_PARTS_AFTER = 1
 _PLAIN_SEEDS = 2  # full-orientation targets: table seeds tried as they are before the others
 _SECONDARY_ITERATIONS = 30  # for the part not held: it converges linearly, the last steps gain little
 # Iterations an attempt may take to cut its error by 4 before the next guess is tried.
@@ -137,6 +137,10 @@ class IKSolver:
                 table_used = True
                 first_table = len(tried)
                 guesses = self.seeds.nearest(target, max_attempts - attempts)
+                if self.seeds.distance(target) > self.seeds.voxel:
+                    # Farther from every sample than their spacing: outside the workspace, as
+                    # good as certain. One hopeful attempt, then the nearest pose.
+                    guesses = guesses[:1]
                 continue
             attempts += 1
             result = refine(
