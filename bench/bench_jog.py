@@ -188,10 +188,15 @@ def _commanded_tips(log: SentLog, model, window):
 
 
 def _speed(samples) -> float:
-    if len(samples) < 2:
+    """Mean speed over the window: a straight line fitted through the tip positions against time
+    (the encoders resolve 0.05 mm of cable, a few tenths of a millimetre at the tip: summing the
+    jitter of each sample as path would overstate the speed)."""
+    if len(samples) < 3:
         return float("nan")
-    path = sum(np.linalg.norm(b[1] - a[1]) for a, b in zip(samples, samples[1:]))
-    return path / (samples[-1][0] - samples[0][0])
+    times = np.array([t for t, _ in samples])
+    tips = np.array([p for _, p in samples])
+    slopes = np.polyfit(times - times[0], tips, 1)[0]  # m/s per axis
+    return float(np.linalg.norm(slopes))
 
 
 def run_previous_jog(state, robot) -> dict:
