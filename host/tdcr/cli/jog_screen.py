@@ -14,9 +14,11 @@ from tdcr.errors import MotionError, UsageError
 from tdcr.motion.jog import MODE_TITLES, MODES, JogSession, JogSettings, JogView
 from tdcr.motion.jog_keys import TerminalKeys
 
-# Setpoints lead the controllers by this much while jogging (robot s): a key shows in motion
-# this much later. Shorter than a planned move's 0.1 s; the queue still absorbs host hiccups.
-JOG_LEAD = 0.05
+# Setpoints lead the controllers by this much while jogging (robot s): a key shows in motion this
+# much after its first new setpoint (sent ~5 ms after the key). 0.05 s was tried: on the 4x sim
+# under two busy loops (12.5 ms of host margin) setpoints arrived late and were refused in 2 of 4
+# runs; 0.1 s, a planned move's lead, passed every run. Shorter on a quiet host: --lead.
+JOG_LEAD = 0.1
 
 # key -> axis of the motion, per mode; both arrows/page keys and letters work.
 TRANSLATE_KEYS = {"right": "+x", "d": "+x", "left": "-x", "a": "-x", "up": "+y", "w": "+y", "down": "-y", "s": "-y",
