@@ -93,10 +93,12 @@ class JogInPty:
         return f"exit {self.process.returncode}\nstderr: {err.decode()}\nscreen: {self.text()[-3000:]}"
 
 
-def _tip(link, model) -> tuple[np.ndarray, np.ndarray]:
-    """Tip position and direction from the newest cable telemetry (what the encoders measure)."""
+def _tip(link, model, commanded: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Tip position and direction from the newest cable telemetry: what the encoders measure, or
+    (commanded) the controllers' setpoint at that moment."""
     states = link.telemetry.newest_cable_states()
-    cables = np.concatenate([np.asarray(states[k].length) for k in range(model.segment_count)])
+    cables = np.concatenate([np.asarray(states[k].length_setpoint if commanded else states[k].length)
+                             for k in range(model.segment_count)])
     frame = model.tip_frame_from_cables(cables)
     return frame[:3, 3].copy(), frame[:3, 2].copy()
 
@@ -214,11 +216,12 @@ def test_a_tilt_key_turns_the_direction_by_the_step_keeping_the_position(start_s
             position, direction = _fresh_tip(link, model)
             jog.send(b"3")  # tilt mode
             time.sleep(0.3)
-            positions = []
+            positions, commanded = [], []
             jog.send(b"w")  # one tap: about the tip's own x axis
             deadline = time.monotonic() + 3.0
             while time.monotonic() < deadline:
                 positions.append(_tip(link, model)[0])
+                commanded.append(_tip(link, model, commanded=True)[0])
                 time.sleep(0.05)
             turned_position, turned = _fresh_tip(link, model)
             _no_faults(link, jog)
@@ -231,7 +234,10 @@ def test_a_tilt_key_turns_the_direction_by_the_step_keeping_the_position(start_s
     angle = math.degrees(math.acos(np.clip(np.dot(direction, turned), -1.0, 1.0)))
     assert angle == pytest.approx(3.0, abs=0.3), angle
     drift = max(np.linalg.norm(p - position) for p in positions + [turned_position])
-    assert drift < 0.001, drift  # the position stays within 1 mm all the way
+    commanded_drift = max(np.linalg.norm(p - position) for p in commanded)
+    # The position stays within 1 mm all the way (measured; the commanded drift says how much of
+    # any excess is the controllers' tracking).
+    assert drift < 0.001, (drift, commanded_drift)
 
 
 def test_a_key_toward_the_boundary_slides_along_it(start_sim):

@@ -1,12 +1,13 @@
 """The jog's terminal UI: key bindings to jog commands, and the screen. The jog itself is tdcr.motion.jog.
 
-On a terminal the screen is redrawn in place; on a pipe or pty that is not a terminal for output
-(tests), each changed frame is printed, at most every refresh interval.
+Keys are read on one thread, the screen drawn on another. On a terminal the screen is redrawn in
+place; on a pipe (tests) each changed frame is printed, at most every refresh interval.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from typing import TextIO
 
@@ -106,7 +107,8 @@ def frame(view: JogView) -> str:
 
 
 class JogScreen:
-    """Draws the jog's view: in place on a terminal, as printed frames on a pipe."""
+    """Draws the jog's view: in place on a terminal, as printed frames on a pipe. On its own thread:
+    a terminal that stops reading (Ctrl-S, a stalled ssh link) blocks the drawing, never the keys."""
 
     def __init__(self, session: JogSession, out: TextIO, refresh_s: float = 0.2):
         self.session = session
@@ -115,29 +117,47 @@ class JogScreen:
         self._tty = hasattr(out, "isatty") and out.isatty()
         self._last = ""
         self._last_time = 0.0
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> "JogScreen":
+        self._thread = threading.Thread(target=self._run, name="jog-screen", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.refresh_s / 2):
+            self.draw()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
 
     def draw(self, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now - self._last_time < self.refresh_s:
-            return
-        text = frame(self.session.view())
-        if text == self._last and not force:
-            return
-        self._last, self._last_time = text, now
-        if self._tty:
-            self.out.write("\x1b[H\x1b[2J" + text + "\n")
-        else:
-            self.out.write(text + "\n\n")
-        self.out.flush()
+        with self._lock:
+            now = time.monotonic()
+            if not force and now - self._last_time < self.refresh_s:
+                return
+            text = frame(self.session.view())
+            if text == self._last and not force:
+                return
+            self._last, self._last_time = text, now
+            if self._tty:
+                self.out.write("\x1b[H\x1b[2J" + text + "\n")
+            else:
+                self.out.write(text + "\n\n")
+            self.out.flush()
 
 
 def run_keys(session: JogSession, fd: int, out: TextIO) -> tuple[TerminalKeys, JogScreen]:
-    """Start the key thread (it also redraws the screen); the caller streams session.feed, then
-    closes the returned TerminalKeys."""
+    """Start the key thread and the screen thread; the caller streams session.feed, then closes
+    the returned TerminalKeys and stops the screen."""
     screen = JogScreen(session, out)
     screen.draw(force=True)
-    keys = TerminalKeys(fd, on_key=lambda key: handle_key(session, key), on_idle=screen.draw)
-    return keys.start(), screen
+    keys = TerminalKeys(fd, on_key=lambda key: handle_key(session, key))
+    return keys.start(), screen.start()
 
 
 def add_jog_options(parser) -> None:
@@ -204,5 +224,7 @@ def run_jog_session(model, streamer, start_cables, settings: JogSettings, speed_
         session.close()
         if keys is not None:
             keys.close()
+        if screen is not None:
+            screen.stop()
     screen.draw(force=True)
     return session
