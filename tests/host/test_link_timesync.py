@@ -43,9 +43,7 @@ def test_sync_against_a_controller_clock_running_fast(scale):
             assert clock.map.rate == pytest.approx(scale, rel=0.02)
             # Where it matters: the controller time a setpoint is stamped with, 0.1 s ahead.
             ahead = time.monotonic() + 0.1
-            predicted = clock.map.to_controller(ahead)
-            time.sleep(0.1)
-            assert predicted == pytest.approx(fake.now(), abs=0.003 * scale)
+            assert clock.map.to_controller(ahead) == pytest.approx(fake.clock_at(ahead), abs=0.003 * scale)
 
 
 def test_sync_without_answers_is_an_error():
@@ -70,3 +68,37 @@ def test_bytewise_puts_the_integer_bits_in_the_float():
     assert encode_value(0.5, 9, ENCODE_BYTEWISE) == 0.5
     assert encoding_from_capabilities(16) == ENCODE_BYTEWISE
     assert encoding_from_capabilities(131072) == ENCODE_C_CAST
+
+
+def test_a_sample_far_off_the_line_is_left_out():
+    # A loaded sim that answered one TIMESYNC from a clock 30 ms behind (it had not run for a
+    # while), over a fast round trip: the rtt filter cannot see it, the residual can.
+    clock = ClockMap()
+    for i in range(20):
+        host = 10.0 + 0.1 * i
+        controller = 4.0 * host - (0.03 if i == 12 else 0.0)
+        clock.add(ClockSample(host=host, controller=controller, rtt=0.0004))
+    assert clock.outliers == 1
+    assert clock.rate == pytest.approx(4.0, rel=1e-6)
+    assert clock.to_controller(12.0) == pytest.approx(48.0, abs=1e-6)
+
+
+def test_once_settled_the_rate_moves_by_at_most_one_percent_per_sample():
+    clock = ClockMap(window=12)
+    for i in range(15):  # 1.4 s of samples of a real-time clock
+        clock.add(ClockSample(host=0.1 * i, controller=0.1 * i, rtt=0.0004))
+    assert clock.rate == pytest.approx(1.0)
+    # Then every sample says 1.5 (a window of consistent nonsense): the rate creeps, never jumps.
+    rates = []
+    for i in range(15, 23):
+        clock.add(ClockSample(host=0.1 * i, controller=1.4 + 1.5 * 0.1 * (i - 14), rtt=0.0004))
+        rates.append(clock.rate)
+    steps = [b / a for a, b in zip([1.0] + rates, rates)]
+    assert max(steps) <= 1.01 + 1e-12 and rates[-1] > 1.0
+
+
+def test_a_rate_that_is_not_a_clock_is_refused():
+    clock = ClockMap()
+    clock.add(ClockSample(host=0.0, controller=5.0, rtt=0.0004))
+    clock.add(ClockSample(host=0.1, controller=5.0 - 1.0, rtt=0.0004))  # time running backwards
+    assert clock.rate == 1.0

@@ -22,11 +22,25 @@ class ClockSample:
     rtt: float  # s, host-side round trip time
 
 
+# A fitted rate outside this is not a clock (the sim's --time-scale spans 0.01 to 1000).
+RATE_MIN, RATE_MAX = 1e-3, 1e3
+# Once the rate is known from samples this far apart (host s), one refit may change it by at most
+# RATE_STEP: crystals drift by ppm and a sim's rate is fixed, so a bigger jump is noise (a loaded
+# sim answering late, a host stall between two samples), not a change of clock.
+RATE_SETTLED_SPAN = 1.0
+RATE_STEP = 0.01
+# A sample whose controller time is further than this many robust standard deviations (and the
+# round trip) from the fit through the others is an outlier and is left out.
+OUTLIER_SIGMAS = 5.0
+
+
 class ClockMap:
     """controller = c0 + rate * (host - h0), fitted by least squares over recent round trips.
 
     Only round trips close to the fastest seen are used: a slow one (a delayed packet) has an
-    unknown asymmetry and would bias the offset by up to half its round-trip time.
+    unknown asymmetry and would bias the offset by up to half its round-trip time. Of those,
+    samples far off the line through the rest are outliers and left out, and the rate is bounded
+    (RATE_MIN..RATE_MAX, and RATE_STEP per refit once settled).
     """
 
     def __init__(self, window: int = 40):
@@ -35,23 +49,50 @@ class ClockMap:
         self._h0 = 0.0
         self._c0 = 0.0
         self.valid = False
+        self._rate_span = 0.0  # host s spanned by the samples of the newest accepted rate
+        self.outliers = 0  # samples left out of the newest fit
 
     def add(self, sample: ClockSample) -> None:
         self.samples.append(sample)
         self._fit()
 
-    def _fit(self) -> None:
-        best_rtt = min(s.rtt for s in self.samples)
-        good = [s for s in self.samples if s.rtt <= 2.0 * best_rtt + 0.0005]
-        h0 = sum(s.host for s in good) / len(good)
-        c0 = sum(s.controller for s in good) / len(good)
-        spread = sum((s.host - h0) ** 2 for s in good)
-        span = max(s.host for s in good) - min(s.host for s in good)
+    def best_rtt(self) -> float:
+        """The fastest round trip seen (host s); 0 before any sample."""
+        return min((s.rtt for s in self.samples), default=0.0)
+
+    @staticmethod
+    def _line(samples: list[ClockSample]) -> tuple[float, float, float | None]:
+        """(h0, c0, rate) of the least-squares line; rate None when the samples span too little."""
+        rate = None
+        h0 = sum(s.host for s in samples) / len(samples)
+        c0 = sum(s.controller for s in samples) / len(samples)
+        spread = sum((s.host - h0) ** 2 for s in samples)
+        span = max(s.host for s in samples) - min(s.host for s in samples)
         # The rate needs samples spread in time: over a few ms the timing noise dominates.
-        if len(good) >= 2 and span >= 0.02:
-            rate = sum((s.host - h0) * (s.controller - c0) for s in good) / spread
-            if rate > 0:
-                self.rate = rate
+        if len(samples) >= 2 and span >= 0.02 and spread > 0:
+            rate = sum((s.host - h0) * (s.controller - c0) for s in samples) / spread
+        return h0, c0, rate
+
+    def _fit(self) -> None:
+        best_rtt = self.best_rtt()
+        good = [s for s in self.samples if s.rtt <= 2.0 * best_rtt + 0.0005]
+        h0, c0, rate = self._line(good)
+        if len(good) >= 5 and rate is not None:
+            residuals = [s.controller - (c0 + rate * (s.host - h0)) for s in good]
+            ordered = sorted(abs(r) for r in residuals)
+            sigma = 1.4826 * ordered[len(ordered) // 2]  # robust: the median absolute residual
+            limit = OUTLIER_SIGMAS * sigma + rate * best_rtt
+            kept = [s for s, r in zip(good, residuals) if abs(r) <= limit]
+            self.outliers = len(good) - len(kept)
+            if self.outliers and len(kept) >= 2:
+                good = kept
+                h0, c0, rate = self._line(good)
+        if rate is not None and RATE_MIN < rate < RATE_MAX:
+            span = max(s.host for s in good) - min(s.host for s in good)
+            if self._rate_span >= RATE_SETTLED_SPAN:
+                rate = min(max(rate, self.rate * (1 - RATE_STEP)), self.rate * (1 + RATE_STEP))
+            self.rate = rate
+            self._rate_span = max(self._rate_span, span)
         self._h0, self._c0 = h0, c0
         self.valid = True
 
