@@ -166,6 +166,7 @@ controller_result_t controller_arm(controller_t *c, uint64_t now_us)
     stop_outputs(c);                 /* PID reset, references = measured positions */
     hold_measured(c, now_us);
     c->last_setpoint_us = now_us;
+    c->plan_end_us = now_us;
     c->watchdog_holding = false;
     c->streaming = false;
     c->state = CTRL_ARMED;
@@ -326,6 +327,8 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
     c->setpoint_seq[segment] = seq;
     c->setpoints_accepted++;
     c->last_setpoint_us = now_us;
+    const uint64_t due_us = setpoint_queue_last(q)->time_us;  /* as queued: a late one is due now */
+    c->plan_end_us = due_us > c->plan_end_us ? due_us : c->plan_end_us;
     c->streaming = true;
     if (c->watchdog_holding) {
         c->watchdog_holding = false;
@@ -336,12 +339,22 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
 
 /* ---- the tick ---- */
 
+/* Since when the host has been silent: its newest setpoint's arrival or, when later, the time
+ * its plan ends (the latest point it queued). A host streams ahead of time (as much as the
+ * queue holds, for a planned motion), so a host that stalls for a moment (design.md 7.5:
+ * 250 ms) leaves a plan that goes on; the watchdog counts from where that plan ends. */
+static uint64_t silent_since(const controller_t *c)
+{
+    return c->plan_end_us > c->last_setpoint_us ? c->plan_end_us : c->last_setpoint_us;
+}
+
 static void run_armed(controller_t *c, uint64_t now_us, float dt_s)
 {
-    uint64_t quiet = now_us - c->last_setpoint_us;
+    uint64_t since = silent_since(c);
+    uint64_t quiet = now_us > since ? now_us - since : 0;
     /* Armed by one command and moved by the next (`tdcr arm`, then `tdcr move`): until the first
      * setpoint the controller holds its position for ARM_IDLE_MS; once a stream has started,
-     * a gap of WDG_TIMEOUT_MS means the host is gone. */
+     * a gap of WDG_TIMEOUT_MS past the end of the plan means the host is gone. */
     uint32_t timeout_us = c->streaming ? c->settings.watchdog_timeout_us : c->settings.arm_idle_us;
     if (!c->watchdog_holding && quiet > timeout_us) {
         /* Host silent: stop where the target is now and wait a little for it to return. */

@@ -75,6 +75,7 @@ typedef struct {
     fault_mask_t faults;                   /* latched bits                                   */
     bool homed[MAX_ACTUATORS];
     uint64_t last_setpoint_us;             /* watchdog: latest valid setpoint (or arm time) */
+    uint64_t plan_end_us;                  /* ... and the time of the latest point queued   */
     bool watchdog_holding;
     bool streaming;                        /* a setpoint was accepted since arming           */
     homing_phase_t homing_phase;

@@ -160,9 +160,9 @@ static void test_watchdog_holds_then_disarms_with_fault(void)
 {
     armed_at_75(3);
     send(0, now + 50000, 76.0f, 75.0f, 75.0f);
-    step(150);
+    step(250);                                     /* 200 ms after the point was due */
     TEST_ASSERT_FALSE(ctl.watchdog_holding);
-    step(100);                                     /* 250 ms since the setpoint */
+    step(1);
     TEST_ASSERT_TRUE(ctl.watchdog_holding);
     TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);  /* holding, still in control */
     step(400);
@@ -174,6 +174,43 @@ static void test_watchdog_holds_then_disarms_with_fault(void)
     TEST_ASSERT_EQUAL_INT(CTRL_DENIED_FAULTS, controller_arm(&ctl, now));
     TEST_ASSERT_TRUE(controller_clear_faults(&ctl, 0));
     TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+}
+
+/* A planned motion as the host streams it: 75 -> 76 mm over 50 points at 50 Hz, each sent
+ * 560 ms before it is due (as much as the queue holds, less a margin). */
+static float ramp_mm(int j) { return 75.0f + 0.02f * (float)(j > 50 ? 50 : j); }
+static uint64_t due_us(uint64_t start, int j) { return start + 560000u + 20000u * (uint64_t)j; }
+
+static void test_a_host_stall_within_the_queued_plan_is_no_watchdog_event(void)
+{
+    armed_at_75(3);
+    uint64_t start = now;
+    for (int j = 0; j <= 50; j++) {
+        if (j == 20) {
+            step(300);          /* the host stalls: longer than WDG_TIMEOUT_MS, within the plan */
+            TEST_ASSERT_FALSE(ctl.watchdog_holding);
+            for (; j < 35; j++) {  /* then sends the points it missed at once */
+                send(0, due_us(start, j), ramp_mm(j), 75.0f, 75.0f);
+            }
+        }
+        send(0, due_us(start, j), ramp_mm(j), 75.0f, 75.0f);
+        step(20);
+    }
+    TEST_ASSERT_EQUAL_UINT32(0, ctl.setpoints_rejected);
+    TEST_ASSERT_EQUAL_INT(0, ctl.faults);
+    /* Then the host goes silent: the plan runs to its last point, the hold comes 200 ms later. */
+    uint64_t plan_end = due_us(start, 50);
+    while (now < plan_end + 200000u) {
+        step(1);
+        TEST_ASSERT_FALSE(ctl.watchdog_holding);
+    }
+    TEST_ASSERT_FLOAT_WITHIN(0.1, 76.0, plant_mm[0]);
+    step(2);
+    TEST_ASSERT_TRUE(ctl.watchdog_holding);
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);
+    step(500);
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl.state);
+    TEST_ASSERT_BITS_HIGH(FAULT_WATCHDOG_EXPIRED, controller_fault_flags(&ctl));
 }
 
 static void test_armed_without_setpoints_holds_for_the_idle_time_then_disarms(void)
@@ -420,6 +457,7 @@ int main(void)
     RUN_TEST(test_armed_follows_a_timed_ramp_within_the_speed_limit);
     RUN_TEST(test_watchdog_holds_then_disarms_with_fault);
     RUN_TEST(test_watchdog_hold_ends_when_setpoints_resume);
+    RUN_TEST(test_a_host_stall_within_the_queued_plan_is_no_watchdog_event);
     RUN_TEST(test_armed_without_setpoints_holds_for_the_idle_time_then_disarms);
     RUN_TEST(test_nan_setpoint_is_rejected_and_nothing_moves);
     RUN_TEST(test_infinite_velocity_and_out_of_range_lengths_are_rejected);
