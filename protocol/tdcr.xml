@@ -177,7 +177,7 @@
   </enums>
   <messages>
     <message id="31100" name="TDCR_CABLE_SETPOINT">
-      <description>Host to controller: the cable lengths one segment must have at a time on the controller's clock. The host streams them ahead of time (lead time, default 100 ms); the controller queues them per segment and interpolates linearly between them, so host jitter does not reach the actuators. Only accepted in ARMED. A rejected setpoint sets TDCR_FAULT_SETPOINT_INVALID and never moves the robot. There is no acknowledgement: TDCR_CABLE_STATE.setpoint_seq shows the last one used.</description>
+      <description>Host to controller: the cable lengths one segment must have at a time on the controller's clock. The host streams them ahead of time (the lead time: for planned motions as much as the queue holds, TDCR_SEGMENT_INFO.queue_capacity, so a stalled host is absorbed; about 100 ms for jogging); the controller queues them per segment and interpolates linearly between them, so host jitter does not reach the actuators. Only accepted in ARMED. A rejected setpoint sets TDCR_FAULT_SETPOINT_INVALID and never moves the robot. There is no acknowledgement: TDCR_CABLE_STATE.setpoint_seq shows the last one used.</description>
       <field type="uint64_t" name="time_usec" units="us">Target time on the controller's clock (us since the controller booted; map host time with TIMESYNC).</field>
       <field type="uint32_t" name="seq">Sequence number, incremented by the host for every setpoint of this segment. Used to detect loss and to measure latency.</field>
       <field type="float[3]" name="length" units="m">Target cable lengths, one per tendon.</field>
@@ -218,6 +218,9 @@
       <field type="uint8_t" name="sections">Spacer sections of the segment (straight tendon runs between disks); 0 = continuous backbone model.</field>
       <field type="uint8_t" name="build_flags" enum="TDCR_BUILD_FLAGS" display="bitmask">How the firmware was built.</field>
       <field type="char[16]" name="board">Board / PlatformIO environment the firmware was built for (e.g. "sim", "stm32f4"), NUL-padded; the host names it when asking to reflash.</field>
+      <extensions/>
+      <field type="uint8_t" name="queue_capacity">Setpoints the controller can queue per segment (TDCR_CABLE_SETPOINT); the host keeps fewer than this ahead. 0: unknown (an older firmware).</field>
+      <field type="uint16_t" name="lead_max" units="ms">Setpoints due further ahead than this are rejected (parameter SP_LEAD_MAX_MS).</field>
     </message>
     <message id="31103" name="TDCR_CONTROLLER_STATUS">
       <description>Controller to host, once per controller: health of the control loop and the setpoint stream. Sent at 1 Hz by default (MAV_CMD_SET_MESSAGE_INTERVAL).</description>

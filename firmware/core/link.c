@@ -265,7 +265,9 @@ static bool send_segment_info(app_t *app, uint8_t segment)
         params_get(param_seg(segment, P_SEG1_RADIUS)) * 1e-3f, angle, length_min, length_max,
         speed_max * 1e-3f, robot_segment(c, segment), c->segment_count,
         c->settings.actuator_count, (uint8_t)params_get_int(param_seg(segment, P_SEG1_SECTIONS)),
-        (uint8_t)(BUILD_FLAG_TEST | BUILD_FLAG_SIM), board);
+        (uint8_t)(BUILD_FLAG_TEST | BUILD_FLAG_SIM), board, SETPOINT_QUEUE_LEN,
+        (uint16_t)(c->settings.lead_max_us / 1000u > UINT16_MAX ? UINT16_MAX
+                                                                 : c->settings.lead_max_us / 1000u));
     return queue_frame(&app->link, &msg, true);
 }
 

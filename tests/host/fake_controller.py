@@ -55,7 +55,8 @@ class FakeController:
                  time_scale: float = 1.0, clock_offset: float = 123.0, speed_max: float = 0.0057,
                  stroke: float = 0.150, home_position: float = 0.075, heartbeat_hz: float = 10.0,
                  telemetry_hz: float = 50.0, watchdog: float = 0.7, arm_idle: float = 30.0,
-                 home_time: float = 0.05,
+                 home_time: float = 0.05, queue_capacity: int = 32, lead_max: float = 2.0,
+                 late_max: float = 0.5,
                  homed: bool = False, board: str = "fake", nominals: tuple[float, ...] | None = None):
         self.component = USER1 + index
         self.system_id = system_id
@@ -71,6 +72,11 @@ class FakeController:
         self.watchdog = watchdog
         # Armed but no setpoint yet: it holds this long (ARM_IDLE_MS), as the firmware does.
         self.arm_idle = arm_idle
+        # The setpoint checks of firmware/core/controller.c: queue length, SP_LEAD_MAX_MS and
+        # SP_LATE_MAX_MS (controller s).
+        self.queue_capacity = queue_capacity
+        self.lead_max = lead_max
+        self.late_max = late_max
         self._streaming = False
         self.home_time = home_time
         self.board = board
@@ -142,7 +148,11 @@ class FakeController:
 
     def now(self) -> float:
         """Controller clock, s."""
-        return self.clock_offset + self.time_scale * (time.monotonic() - self._start)
+        return self.clock_at(time.monotonic())
+
+    def clock_at(self, host: float) -> float:
+        """Controller clock (s) at a host time.monotonic() value."""
+        return self.clock_offset + self.time_scale * (host - self._start)
 
     # -- wire ------------------------------------------------------------------------------------
     def _send(self, msg) -> None:
@@ -201,7 +211,8 @@ class FakeController:
         return self._mav.tdcr_segment_info_encode(
             [0x1000 + self.component, 0, 0], 0x01000000, self.dialect_hash, seg.length, seg.radius,
             [math.radians(a) for a in seg.angles_deg], lo, hi, self.speed_max, seg.index,
-            len(self.segments), 3 * len(self.segments), seg.sections, 2, self.board.encode())
+            len(self.segments), 3 * len(self.segments), seg.sections, 2, self.board.encode(),
+            self.queue_capacity, int(self.lead_max * 1000))
 
     def _ack(self, command: int, result: int):
         self._send(self._mav.command_ack_encode(command, result, 0, 0, 255, 190))
@@ -319,7 +330,8 @@ class FakeController:
         hi = seg.nominal + self.stroke - self.home_position if seg else 0
         valid = (seg is not None and self.state == ARMED
                  and all(math.isfinite(x) and lo - 1e-6 <= x <= hi + 1e-6 for x in lengths)
-                 and abs(t - self.now()) < 10.0)
+                 and self.now() - self.late_max <= t <= self.now() + self.lead_max
+                 and (msg.flags & 2 or len([i for i in seg.queue if i[0] < t]) < self.queue_capacity))
         self.setpoints.append((msg.segment, t, lengths, msg.flags, msg.seq, self.now()))
         if not valid:
             self.rejected += 1
@@ -361,7 +373,12 @@ class FakeController:
                 self.state = DISARMED
         if self.state != ARMED:
             return
-        if now - self._last_setpoint > (self.watchdog if self._streaming else self.arm_idle):
+        # As the firmware: silence counts from the newest setpoint's arrival or, when later, from
+        # the time of the last point queued (the host's plan runs until then).
+        queued_until = max((seg.queue[-1][0] if seg.queue else seg.anchor[0]
+                            for seg in self.segments.values() if seg.queue or seg.anchor), default=0.0)
+        quiet = now - max(self._last_setpoint, queued_until)
+        if quiet > (self.watchdog if self._streaming else self.arm_idle):
             self.faults |= FAULT_WATCHDOG
             self.state = DISARMED
             return

@@ -11,7 +11,7 @@ from tdcr.errors import LinkLostError, MotionError, MotionInterrupted
 from tdcr.kinematics import Arc
 from tdcr.link import RobotLink
 from tdcr.motion import KinematicModel, Streamer, joint_move
-from tdcr.motion.streamer import SLEW
+from tdcr.motion.streamer import QUEUE_MARGIN, SLEW
 from tdcr.robot import load_robot
 
 SCALE = 3.0  # the fakes' clocks run 3x faster: a 4 s move takes 1.3 s, the watchdog leaves 233 ms of slack
@@ -61,9 +61,10 @@ def test_move_reaches_the_goal_with_synchronous_timed_setpoints(robot2):
     host_a, host_b = (fake._start + (np.array([sp[1] for sp in sps]) - fake.clock_offset) / SCALE
                       for fake, sps in zip(fakes, (a, b)))
     assert np.max(np.abs(host_a - host_b)) < 0.002
-    # Lead: each arrived about 100 ms (controller clock) before it was due.
+    # Lead: as much as the controllers queue, less the margin: (32 - 4) / 50 Hz = 0.56 s.
     lead = np.array([sp[1] - sp[5] for sp in a])
-    assert 0.08 < np.median(lead) < 0.12
+    assert streamer.auto_lead() == pytest.approx((32 - QUEUE_MARGIN) / 50)
+    assert 0.9 * streamer.auto_lead() < np.median(lead) < 1.1 * streamer.auto_lead()
     # Every step within the speed limit on the controller clock.
     lengths = np.array([sp[2] for sp in a])
     speed = np.abs(np.diff(lengths, axis=0)) / np.diff(stamps_a)[:, None]
@@ -111,3 +112,48 @@ def test_refuses_to_stream_unless_armed(robot2):
         streamer.run(traj)
     assert not fakes[0].setpoints
     assert fakes[0].state != ARMED
+
+
+def _stall_once(at: float, seconds: float):
+    """An on_progress callback that stops the streaming thread once (a GC pause, a busy laptop)."""
+    stalled = []
+
+    def callback(progress):
+        if not stalled and progress.robot_time >= at:
+            stalled.append(progress.robot_time)
+            time.sleep(seconds)
+    return callback
+
+
+def _arrived_before_due(fake) -> bool:
+    return all(sp[1] > sp[5] for sp in fake.setpoints)
+
+
+def test_a_stalled_host_is_absorbed_by_the_queues(robot2):
+    fakes, link, model = robot2
+    streamer, traj, goal = _move(model, link)
+    # 0.15 s of host = 0.45 s on the controllers' clocks: less than the 0.56 s queued.
+    result = streamer.run(traj, on_progress=_stall_once(traj.duration / 3, 0.15))
+    assert result.settled and np.allclose(result.measured, goal, atol=5e-4)
+    assert result.retimed == 0.0
+    assert all(f.state == ARMED and not f.faults for f in fakes)
+    assert all(_arrived_before_due(f) for f in fakes)
+    assert all(f.rejected == 0 for f in fakes)
+
+
+def test_a_stall_longer_than_the_queue_retimes_the_plan_and_never_sends_stale(robot2):
+    fakes, link, model = robot2
+    streamer, traj, goal = _move(model, link)
+    # 0.3 s of host = 0.9 s on the controllers' clocks: the queues run dry.
+    result = streamer.run(traj, on_progress=_stall_once(traj.duration / 3, 0.3))
+    assert result.settled and np.allclose(result.measured, goal, atol=5e-4)
+    assert result.retimed > 0.2
+    assert all(f.state == ARMED and not f.faults for f in fakes)
+    assert all(_arrived_before_due(f) for f in fakes)
+    # Re-timed, not skipped: every point of the plan was sent, in order on each clock.
+    deadline = time.monotonic() + 1.0  # the last datagrams may still be on their way
+    while any(len(f.setpoints) < result.setpoints for f in fakes) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    for fake in fakes:
+        stamps = [sp[1] for sp in fake.setpoints]
+        assert len(stamps) == result.setpoints and stamps == sorted(stamps)

@@ -16,6 +16,7 @@ from tdcr import protocol, sim
 from tdcr import robot as robot_description
 from tdcr.kinematics import Arc
 from tdcr.motion import KinematicModel, Streamer, joint_move
+from tdcr.motion.files import read_table
 
 from helpers import STATE, connect, home_and_arm, wait_for, wait_state
 
@@ -180,3 +181,35 @@ def test_two_segments_move_in_step_within_one_control_period(start_sim):
                                               fraction) * 1e-6 / state.time_scale for k in (0, 1)]
         spreads_ms.append(abs(wall[0] - wall[1]) * state.time_scale * 1e3)  # robot time
     assert max(spreads_ms) <= 1.0, f"segments out of step by {spreads_ms} ms (control period 1 ms)"
+
+
+def test_a_host_stalled_for_250_ms_mid_move_finishes_without_fault(start_sim, tmp_path):
+    # Real time: the stall is 250 ms on the controllers' clocks too, as on a lab laptop (a GC
+    # pause, a video call). The planned move queues more than that ahead on each controller.
+    state = start_sim("extended", time_scale=1.0, fresh=True, assign=True)
+    assert tdcr("home", "--method", "current").returncode == 0
+    recording = tmp_path / "run.csv"
+    move = start_tdcr("move", "--position", "0.04,0.0,0.43", "--arm", "--record", str(recording))
+    with connect(state) as link:
+        wait_for(lambda: all(link.state(c) == STATE["ARMED"] for c in link.controllers), 10, "the move to start")
+        time.sleep(2.5)  # into the motion (min-jerk: slow at first), which takes about 6 s
+        move.send_signal(signal.SIGSTOP)
+        time.sleep(0.25)
+        move.send_signal(signal.SIGCONT)
+        out, err = move.communicate(timeout=60)
+        assert move.returncode == 0, err
+        said = [e.text for e in link.telemetry.log]
+        assert not any("holding" in text or "rejected" in text for text in said), said
+    rows = read_table(recording).columns
+    assert np.all(rows["faults"] == 0), "a fault was recorded"
+    # The stall landed mid-motion: no row while the host was stopped, motion before and after.
+    gaps = np.diff(rows["t"])
+    stall = int(np.argmax(gaps))
+    assert gaps[stall] > 0.2, f"no stall in the recording (largest gap {gaps[stall]:.3f} s)"
+    tip = np.stack([rows[a] for a in "xyz"], axis=1)
+    target = np.stack([rows[f"{a}_target"] for a in "xyz"], axis=1)
+    moved = np.linalg.norm(np.diff(tip, axis=0), axis=1)
+    assert moved[:stall].sum() > 0.002 and moved[stall + 1:].sum() > 0.002, "the stall was not mid-move"
+    error = np.linalg.norm(tip - target, axis=1)
+    assert error.max() < 0.001, f"path error up to {error.max() * 1000:.2f} mm (row {int(np.argmax(error))})"
+    assert "mm from the target" in out, out

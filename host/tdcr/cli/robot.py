@@ -37,15 +37,24 @@ def _common(parser: argparse.ArgumentParser, robot: bool = True) -> None:
                         help="seconds to wait for the controllers to answer (default 5)")
 
 
-def _stream_options(parser: argparse.ArgumentParser) -> None:
+JOG_LEAD_S = 0.1  # a key acts within about this (robot s); planned motions queue as much as fits
+
+
+def _stream_options(parser: argparse.ArgumentParser, interactive: bool = False) -> None:
     parser.add_argument("--speed-scale", type=float, default=1.0, metavar="F",
                         help="fraction of the actuators' rated speed, 0 < F <= 1 (default 1)")
     parser.add_argument("--arm", action="store_true",
                         help="arm the controllers for this motion (else they must be armed already)")
     parser.add_argument("--rate", type=float, default=50.0, metavar="HZ",
                         help="setpoint rate on the robot's clock (default 50)")
-    parser.add_argument("--lead", type=float, default=0.1, metavar="S",
-                        help="setpoint lead time on the robot's clock (default 0.1)")
+    if interactive:
+        parser.add_argument("--lead", type=float, default=JOG_LEAD_S, metavar="S",
+                            help=f"setpoint lead time on the robot's clock (default {JOG_LEAD_S:g})")
+    else:
+        parser.add_argument("--lead", type=float, default=None, metavar="S",
+                            help="setpoint lead time on the robot's clock (default: as much as the "
+                                 "controllers queue, about 0.56 s at 50 Hz, so a stalled host is "
+                                 "absorbed)")
     parser.add_argument("--record", metavar="FILE.csv", help="also record telemetry to this file")
 
 
@@ -102,7 +111,7 @@ def register(subparsers) -> None:
     jog = subparsers.add_parser("jog", help="interactive: move the tip with keys")
     _common(jog)
     jog.add_argument("--step", type=float, default=5.0, metavar="MM", help="initial step (default 5 mm)")
-    _stream_options(jog)
+    _stream_options(jog, interactive=True)
     jog.set_defaults(func=run_jog)
 
     validate = subparsers.add_parser("validate", help="RMSE (seed Eq. 8) of measured vs desired tip paths")
@@ -248,8 +257,8 @@ class _ProgressPrinter:
         self._tty = self.out.isatty()
 
     def __call__(self, progress) -> None:
-        if self.recorder is not None:
-            self.recorder.sample(progress.robot_time)
+        if self.recorder is not None and progress.robot_now >= 0:
+            self.recorder.sample(progress.robot_now)
         now = time.monotonic()
         if now - self._last < (0.1 if self._tty else 0.5):
             return
@@ -618,7 +627,8 @@ def run_jog(args) -> int:
         recorder = _Recorder(args.record, link, model, robot.name, 20.0) if args.record else None
         try:
             feed.draw(force=True)
-            streamer.stream(feed, on_progress=(lambda p: recorder.sample(p.robot_time)) if recorder else None)
+            streamer.stream(feed, on_progress=(lambda p: p.robot_now >= 0 and recorder.sample(p.robot_now))
+                            if recorder else None)
         finally:
             keys.close()
             if recorder is not None:

@@ -43,6 +43,8 @@ class SegmentInfo:
     sections: int
     build_flags: int
     board: str
+    queue_capacity: int = 0  # setpoints queued per segment at most; 0: not reported
+    lead_max: float = 0.0  # s on the controller's clock; setpoints further ahead are refused
 
     @classmethod
     def from_message(cls, msg) -> "SegmentInfo":
@@ -56,7 +58,8 @@ class SegmentInfo:
             length_min=tuple(msg.length_min), length_max=tuple(msg.length_max),
             speed_max=msg.speed_max, segment_count=msg.segment_count,
             actuator_count=msg.actuator_count, sections=msg.sections, build_flags=msg.build_flags,
-            board=board.rstrip("\0"),
+            board=board.rstrip("\0"), queue_capacity=getattr(msg, "queue_capacity", 0),
+            lead_max=getattr(msg, "lead_max", 0) * 1e-3,
         )
 
     @property

@@ -7,7 +7,15 @@ for a sim N times faster than real time), setpoint k is due at host time h_k = h
 controller's clock, and is sent lead / scale host seconds early. So every controller reaches
 point k at the same instant, and host jitter below the lead never reaches the actuators
 (design.md section 3, like Klipper). The spacing on the robot's clock stays the same at any
-time scale, so the controllers' setpoint watchdog (200 ms by default) never sees a gap.
+time scale.
+
+The lead of a planned motion is as long as the controllers' setpoint queues allow (auto_lead):
+a host that stalls for a moment (a GC pause, a busy laptop: design.md section 7.5 asks for
+250 ms) sends nothing meanwhile, and the controllers go on through what is queued; when the host
+wakes it sends the ticks it missed at once. A tick that could no longer reach a controller before
+it is due is never sent stale: the rest of the plan is re-timed instead (moved later by the
+stall), so the controllers hold the last queued point and then go on along the same path.
+Interactive jogging passes a short lead, so a key acts at once.
 
 On Ctrl-C the controllers are disarmed (the lead screws hold the pose); on a fault or a lost
 controller every other controller is e-stopped. Nothing ever keeps moving without the host.
@@ -45,6 +53,17 @@ SLEW = 0.25
 # within a few tenths of a millimetre; the firmware's PID_TOL_MM is 0.05 mm.
 SETTLE_TOLERANCE = 0.0001
 SETTLE_TIMEOUT = 3.0  # robot s past the trajectory's end before a move is reported unsettled
+# The automatic lead keeps this many points of every controller's queue free: the last tick may
+# land a little earlier than planned (SLEW), and a retried tick must still fit.
+QUEUE_MARGIN = 4
+# ... and is at most this long (robot s): a host that dies outright leaves at most this much
+# planned motion to run before the controllers' watchdog holds.
+MAX_AUTO_LEAD_S = 1.0
+# When the controller does not report its queue (older firmware): the old fixed lead.
+FALLBACK_LEAD_S = 0.1
+# A tick is sent only while it can still reach the controllers before it is due: this many of
+# the link's fastest round trips ahead (at least MIN_HOST_LEAD_S); later, the plan is re-timed.
+MIN_AHEAD_RTTS = 4
 
 
 @contextlib.contextmanager
@@ -75,10 +94,13 @@ def disarm_after_interrupt(link: RobotLink) -> MotionInterrupted:
 @dataclass
 class Progress:
     fraction: float  # 0..1 of the trajectory's duration
-    robot_time: float  # s into the trajectory on the robot's clock
+    robot_time: float  # s into the trajectory on the robot's clock, of the tick just sent
     target: np.ndarray  # commanded cable lengths
     measured: np.ndarray | None  # newest measured cable lengths (None before telemetry)
     tip_target: np.ndarray | None
+    # s into the trajectory that the controllers are at now: robot_time less the lead (negative
+    # until the first tick is due). Measurements belong to this time, not to robot_time.
+    robot_now: float = 0.0
 
 
 @dataclass
@@ -89,6 +111,7 @@ class StreamResult:
     measured: np.ndarray | None  # cable lengths measured at the end
     settled: bool  # measured within tolerance of the final target
     late_ticks: int  # ticks the host sent later than their lead allowed
+    retimed: float = 0.0  # robot s the plan was moved later because the host stalled
 
 
 class Feed:
@@ -136,11 +159,13 @@ class TrajectoryFeed(Feed):
 class Streamer:
     """Sends trajectories over a RobotLink to the segments given by `slices` (robot segment -> actuators)."""
 
-    def __init__(self, link: RobotLink, slices: list[slice], rate_hz: float = 50.0, lead_time: float = 0.1,
-                 liveness_timeout: float = 0.5, clock_refresh_hz: float = 10.0):
+    def __init__(self, link: RobotLink, slices: list[slice], rate_hz: float = 50.0,
+                 lead_time: float | None = None, liveness_timeout: float = 0.5,
+                 clock_refresh_hz: float = 10.0):
         """rate_hz and lead_time are on the robot's clock; liveness_timeout and clock_refresh_hz on
-        the host's (they are about the link, not the robot)."""
-        if not rate_hz > 0 or not lead_time > 0:
+        the host's (they are about the link, not the robot). lead_time None: as much as the
+        controllers' queues hold (auto_lead), for planned motions; jogging passes a short one."""
+        if not rate_hz > 0 or (lead_time is not None and not lead_time > 0):
             raise MotionError("streaming rate and lead time must be positive")
         self.link = link
         self.slices = slices
@@ -156,6 +181,37 @@ class Streamer:
             controller = link.controller_of(segment)
             if controller not in self.controllers:
                 self.controllers.append(controller)
+
+    def auto_lead(self) -> float:
+        """The lead (robot s) of a planned motion: the controllers' smallest setpoint queue, less
+        QUEUE_MARGIN points, within their lead limit and MAX_AUTO_LEAD_S. MotionError when that
+        is too short for the link (ask for a lower rate)."""
+        infos = [info for c in self.controllers for info in c.segments]
+        capacities = [info.queue_capacity for info in infos]
+        if not infos or min(capacities) == 0:
+            return FALLBACK_LEAD_S
+        lead = (min(capacities) - QUEUE_MARGIN) / self.rate_hz
+        limits = [info.lead_max for info in infos if info.lead_max > 0]
+        if limits:
+            lead = min(lead, 0.8 * min(limits))
+        lead = min(lead, MAX_AUTO_LEAD_S)
+        # The link: the lead must leave room for a stall on top of the time a tick needs to
+        # arrive (_min_ahead), and hold two ticks at least.
+        rtt = self._rtt()
+        if lead < max(2 * self._min_ahead() * self.time_scale(), 2.0 / self.rate_hz):
+            raise MotionError(
+                f"setpoint rate {self.rate_hz:g} Hz: the controllers queue {min(capacities)} points, "
+                f"{lead * 1000:.0f} ms ahead, too little for this link (round trip "
+                f"{rtt * 1000:.1f} ms); use a lower --rate")
+        return lead
+
+    def _rtt(self) -> float:
+        """The slowest controller's fastest TIMESYNC round trip (host s)."""
+        return max((c.clock.map.best_rtt() for c in self.controllers), default=0.0)
+
+    def _min_ahead(self) -> float:
+        """Host s before its due time that a tick must be sent, or be re-timed."""
+        return max(MIN_HOST_LEAD_S, MIN_AHEAD_RTTS * self._rtt())
 
     def time_scale(self) -> float:
         """Robot seconds per host second: the controllers' median clock rate."""
@@ -231,13 +287,14 @@ class Streamer:
             text += "; stopping also failed: " + "; ".join(problems)
         return text
 
-    def _stamp(self, controller, host_due: float, first: bool) -> int:
+    def _stamp(self, controller, host_due: float, respace: bool) -> int:
         """The controller time of a tick: the clock map's, but spaced from the previous stamp by the
         planned robot-clock period within SLEW, so a refit of the map (new TIMESYNC samples) bends
-        the spacing of the setpoints a little instead of making one step much faster than planned."""
+        the spacing of the setpoints a little instead of making one step much faster than planned.
+        respace: the first tick, or one after a re-timing (its gap is not a period)."""
         ideal = controller.clock.map.to_controller_us(host_due)
         previous = self._stamps.get(controller.component_id)
-        if first or previous is None:
+        if respace or previous is None:
             stamp = ideal
         else:
             step = self._robot_step_us  # the samples were taken this far apart in robot time
@@ -246,8 +303,8 @@ class Streamer:
         return stamp
 
     def _send_tick(self, lengths: np.ndarray, velocity: np.ndarray, host_due: float,
-                   first: bool) -> None:
-        stamps = {c.component_id: self._stamp(c, host_due, first) for c in self.controllers}
+                   first: bool, respace: bool = False) -> None:
+        stamps = {c.component_id: self._stamp(c, host_due, first or respace) for c in self.controllers}
         for segment, part in enumerate(self.slices):
             controller = self.link.controller_of(segment)
             self.link.send_setpoint(segment, stamps[controller.component_id], lengths[part], velocity[part],
@@ -271,38 +328,54 @@ class Streamer:
     def _stream(self, feed: Feed, on_progress, started: float) -> StreamResult:
         scale = self.time_scale()
         period = max(1.0 / (self.rate_hz * scale), 1.0 / MAX_HOST_RATE_HZ)  # host s between ticks
-        lead = max(self.lead_time / scale, MIN_HOST_LEAD_S)  # host s
+        robot_lead = self.auto_lead() if self.lead_time is None else self.lead_time
+        lead = max(robot_lead / scale, MIN_HOST_LEAD_S)  # host s
+        min_ahead = min(self._min_ahead(), lead / 2)
         self.host_period, self.host_lead = period, lead
         self._robot_step_us = period * scale * 1e6
         host_start = time.monotonic() + lead
         next_refresh = time.monotonic()
         late = 0
+        retimed = 0.0  # host s
         k = 0
         while True:
             host_due = host_start + k * period
             send_at = host_due - lead
             now = time.monotonic()
+            respace = False
             if send_at > now:
                 time.sleep(send_at - now)
+            elif host_due - now < min_ahead:
+                # The host stalled past what the queues hold: sent now, this tick would be due
+                # before (or about when) it arrives. Move the rest of the plan later instead; the
+                # controllers hold the last point they have until it comes.
+                shift = now + min_ahead - host_due
+                host_start += shift
+                host_due += shift
+                retimed += shift
+                respace = True
+                late += 1
             elif now - send_at > lead / 2:
-                late += 1  # half the margin gone: the controller may have interpolated past it
+                late += 1  # half the margin gone: a longer stall would have starved the queues
             self._check()
             robot_time = k * period * scale
             lengths, velocity = feed.sample(robot_time)
-            self._send_tick(lengths, velocity, host_due, first=(k == 0))
+            self._send_tick(lengths, velocity, host_due, first=(k == 0), respace=respace)
             if time.monotonic() >= next_refresh:
                 # Keep the clock fits fresh while streaming: crystals drift, fits get better.
                 for controller in self.controllers:
                     controller.clock.request()
                 next_refresh = time.monotonic() + 1.0 / self.clock_refresh_hz
             measured = self.measured()
-            if on_progress is not None:
-                on_progress(feed.progress(robot_time, lengths, measured))
-            k += 1
             # Robot time the controllers are at now: the newest point is still `lead` ahead.
             robot_now = (time.monotonic() - host_start) * scale
+            if on_progress is not None:
+                progress = feed.progress(robot_time, lengths, measured)
+                progress.robot_now = robot_now
+                on_progress(progress)
+            k += 1
             if feed.done(robot_now, measured):
                 break
         return StreamResult(setpoints=k, host_seconds=time.monotonic() - started,
                             robot_seconds=k * period * scale, measured=self.measured(),
-                            settled=False, late_ticks=late)
+                            settled=False, late_ticks=late, retimed=retimed * scale)
