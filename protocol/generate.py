@@ -21,6 +21,7 @@ import importlib.metadata
 import importlib.util
 import io
 import os
+import py_compile
 import shutil
 import sys
 import tempfile
@@ -158,6 +159,9 @@ def generate(xml_path, out, upstream, includes, digest):
         run_mavgen("Python3", tmp / "python" / "tdcr.py", local)
         for sub in ("xml", "c", "python"):
             sync_tree(tmp / sub, out / sub)
+    # Its bytecode too: the 1.8 MB module costs a third of a CPU second to compile, in every tdcr
+    # process, where bytecode is not written on import (PYTHONDONTWRITEBYTECODE, read-only trees).
+    py_compile.compile(str(out / "python" / "tdcr.py"), doraise=True)
     (out / ".stamp").write_text(digest + "\n")
     return hash_value
 

@@ -17,6 +17,7 @@ from tdcr import robot as robot_description
 from tdcr.kinematics import Arc
 from tdcr.motion import KinematicModel, Streamer, joint_move
 from tdcr.motion.files import read_table
+from tdcr.motion.streamer import QUEUE_MARGIN
 
 from helpers import STATE, connect, home_and_arm, wait_for, wait_state
 
@@ -88,9 +89,10 @@ def test_play_a_trajectory_file_and_record_it(start_sim, tmp_path):
     assert rmse["n"] > 50 and rmse["total"] < 0.002
 
 
-def _move_underway(start_sim):
+def _move_underway(start_sim, time_scale: float | None = None):
     """A 2-segment sim with a `tdcr move` half a second into its motion: (state, process, link)."""
-    state = start_sim("extended", fresh=True, assign=True)
+    scale = {} if time_scale is None else {"time_scale": time_scale}
+    state = start_sim("extended", fresh=True, assign=True, **scale)
     assert tdcr("home", "--method", "current").returncode == 0
     move = start_tdcr("move", "--position", "0.06,0.0,0.42", "--arm")
     link = connect(state)
@@ -114,18 +116,24 @@ def test_killing_one_controller_mid_motion_stops_the_others_and_names_it(start_s
 
 @pytest.mark.parametrize("how", ["SIGKILL", "SIGINT", "SIGTERM"])
 def test_host_stopped_mid_motion_leaves_the_controllers_safe(start_sim, how):
-    state, move, link = _move_underway(start_sim)
+    # Real time: how fast the host reacts to a signal is host time, as on a real robot; at 4x the
+    # test would ask a loaded host to be 4 times faster than any robot needs.
+    state, move, link = _move_underway(start_sim, time_scale=1.0)
     with link:
+        # A killed host leaves its plan queued: the controllers finish it (at most the lead of a
+        # planned motion), then hold after WDG_TIMEOUT_MS and disarm WDG_HOLD_MS later.
+        capacity = min(info.queue_capacity for info in link.segments.values())
+        plan_s = (capacity - QUEUE_MARGIN) / 50.0
         move.send_signal(getattr(signal, how))
         stopped_at = time.monotonic()
         _, err = move.communicate(timeout=20)
         exited_s = time.monotonic() - stopped_at
         wait_for(lambda: all(link.state(c) == STATE["DISARMED"] for c in link.controllers), 5.0,
                  "every controller to disarm")
-        # Robot time: WDG_TIMEOUT_MS + WDG_HOLD_MS = 0.7 s at most, plus the link's delays.
+        # Robot time: the plan, WDG_TIMEOUT_MS + WDG_HOLD_MS = 0.7 s at most, the link's delays.
         elapsed_robot_s = (time.monotonic() - stopped_at) * state.time_scale
         flags = [protocol.fault_names(link.fault_flags(c)) for c in link.controllers]
-        assert elapsed_robot_s < 0.7 + 1.0, (f"disarmed after {elapsed_robot_s:.2f} s of robot time; "
+        assert elapsed_robot_s < plan_s + 0.7 + 1.0, (f"disarmed after {elapsed_robot_s:.2f} s of robot time; "
                                              f"tdcr exited {exited_s:.3f} s after the signal with "
                                              f"{move.returncode}: {err.strip()!r}; faults {flags}")
         if how == "SIGKILL":  # nobody disarmed them: their own watchdog did
