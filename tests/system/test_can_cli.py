@@ -7,6 +7,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import threading
 import time
 
 from tdcr import robot as robot_description
@@ -36,6 +37,36 @@ def tip(status_json: str) -> list[float]:
     data = json.loads(status_json)
     assert data["tip"] is not None, data.get("tip_problem")
     return data["tip"]
+
+
+class JogScreen:
+    """What a `tdcr jog` on a pipe printed so far (it redraws whole frames), read by a thread."""
+
+    def __init__(self, process: subprocess.Popen):
+        self.lines: list[str] = []
+        self._thread = threading.Thread(target=self._read, args=(process.stdout,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream) -> None:
+        for line in iter(stream.readline, ""):
+            self.lines.append(line.rstrip("\n"))
+
+    def shows(self, text: str) -> bool:
+        return any(text in line for line in list(self.lines))
+
+    def measured_x(self) -> float | None:
+        for line in reversed(list(self.lines)):
+            if line.startswith("measured") and " x " in line:
+                return float(line.split()[2])
+        return None
+
+    def wait_for(self, predicate, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"jog: timed out waiting for {what}; it printed:\n"
+                                     + "\n".join(self.lines[-20:]))
+            time.sleep(0.05)
 
 
 def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
@@ -72,17 +103,24 @@ def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
         # Two steps in +x, then quit: jog reads keys from stdin.
         jog = subprocess.Popen([*TDCR, "jog", "--arm", "--step", "5"], stdin=subprocess.PIPE,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+        screen = JogScreen(jog)
         try:
+            # Keys only once jog shows its first screen (it reads stdin from then on), and the
+            # quit key only once the tip is where the two steps lead: a loaded machine starts
+            # and moves slowly, and keys sent early would be read all at once, the quit with them.
+            screen.wait_for(lambda: screen.shows("> ready"), 60.0, "the jog screen")
             for key in ("d", "d"):
-                time.sleep(1.5)
                 jog.stdin.write(key)
                 jog.stdin.flush()
-            time.sleep(4.0)
+            screen.wait_for(lambda: (x := screen.measured_x()) is not None and x - before[0] > 0.0075,
+                            60.0, "the tip to move two steps in +x")
             jog.stdin.write("q")
+            jog.stdin.flush()
         except BrokenPipeError:
             pass  # jog ended early: its stderr below says why
-        out, err = jog.communicate(timeout=30)
-        assert jog.returncode == 0, f"{out}\n{err}"
+        jog.wait(timeout=30)
+        err = jog.stderr.read()
+        assert jog.returncode == 0, "\n".join(screen.lines[-20:]) + "\n" + err
         moved = tip(ok("status", "--json"))
         # Two 5 mm steps in +x, each onto the nearest reachable point of the workspace.
         assert moved[0] - before[0] > 0.005, (before, moved)
