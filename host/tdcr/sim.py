@@ -173,6 +173,20 @@ def _alive(pid: int) -> bool:
         return True
 
 
+# The sim controllers and the bus simulator stand in for hardware that has CPUs of its own: on a
+# loaded host (a CI runner, a laptop with a browser open) they must not queue behind unrelated
+# work, or the simulation becomes the weak link instead of the host tool under test (which keeps
+# the default priority). Raised where allowed (root, CAP_SYS_NICE), else left as they are.
+HARDWARE_NICENESS = -5
+
+
+def _run_as_hardware(pid: int) -> None:
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, HARDWARE_NICENESS)
+    except (OSError, AttributeError):  # not permitted, or no setpriority (Windows)
+        pass
+
+
 def _port_free(port: int) -> bool:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         try:
@@ -276,6 +290,7 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
         with open(log, "wb") as log_file:
             proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        _run_as_hardware(proc.pid)
         controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log), bus))
     state = SimState(robot_label, time_scale, tuple(controllers), sim_bus)
     _write_state(state)
@@ -309,6 +324,7 @@ def _start_bus(folder: pathlib.Path, time_scale: float, seed: int, drop_rate: fl
     with open(log, "wb") as log_file:
         proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
+    _run_as_hardware(proc.pid)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         found = re.search(r"on 127\.0\.0\.1:(\d+)", log.read_text(errors="replace"))
