@@ -50,7 +50,11 @@ docs: $(STAMP)
 demo: $(STAMP) sim
 	$(VPY) tools/demo.py
 
-test: test-host test-firmware firmware-size qemu-test test-system test-fuzz
+TEST_STAGES := test-host test-firmware firmware-size qemu-test test-system test-fuzz
+
+# Every stage in turn, then a table of how long each took.
+test: $(STAMP)
+	@MAKE="$(MAKE)" $(PYTHON) tools/run_stages.py $(TEST_STAGES)
 
 test-host: $(STAMP) protocol
 	$(VPY) -m pytest -q tests/host
