@@ -8,6 +8,12 @@ static event_t queue[EVENT_QUEUE_LEN];
 static uint8_t head;   /* index of the oldest message */
 static uint8_t count;
 static uint32_t dropped;
+static events_observer_t observer;
+
+void events_set_observer(events_observer_t fn)
+{
+    observer = fn;
+}
 
 void events_reset(void)
 {
@@ -18,16 +24,19 @@ void events_reset(void)
 
 void events_post(event_severity_t severity, const char *fmt, ...)
 {
+    event_t event = {.severity = (uint8_t)severity};
+    va_list args;
+    va_start(args, fmt);
+    vsnprintf(event.text, sizeof event.text, fmt, args);
+    va_end(args);
+    if (observer != NULL) {
+        observer(&event);
+    }
     if (count == EVENT_QUEUE_LEN) {
         dropped++;
         return;
     }
-    event_t *slot = &queue[(head + count) % EVENT_QUEUE_LEN];
-    slot->severity = (uint8_t)severity;
-    va_list args;
-    va_start(args, fmt);
-    vsnprintf(slot->text, sizeof slot->text, fmt, args);
-    va_end(args);
+    queue[(head + count) % EVENT_QUEUE_LEN] = event;
     count++;
 }
 

@@ -42,4 +42,9 @@ bool events_pop(event_t *out);
 /* Messages lost because the queue was full (since the last reset). */
 uint32_t events_dropped(void);
 
+/* A port may see every message as it is posted (the sim writes them to its log, so a test that
+ * fails on a lossy link can still read why); NULL for none. Called in the poster's context. */
+typedef void (*events_observer_t)(const event_t *event);
+void events_set_observer(events_observer_t observer);
+
 #endif /* TDCR_CORE_EVENTS_H */

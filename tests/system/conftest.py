@@ -49,3 +49,16 @@ def start_sim(sim_binary, sim_dir):
 
     yield start
     sim.stop()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed system test shows what the sim boards logged (every STATUSTEXT they posted, also
+    those a lossy link lost on the way to the host)."""
+    report = yield
+    folder = item.funcargs.get("sim_dir") if hasattr(item, "funcargs") else None
+    if report.failed and folder is not None and pathlib.Path(folder).is_dir():
+        for log in sorted(pathlib.Path(folder).glob("*.log")):
+            lines = log.read_text(errors="replace").splitlines()
+            report.sections.append((f"sim log {log.name} (last 40 lines)", "\n".join(lines[-40:])))
+    return report

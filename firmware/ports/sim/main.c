@@ -59,6 +59,15 @@ static bool parse_double(const char *text, const char *name, double min, double 
     return true;
 }
 
+/* Every operator message also goes to the sim's log (stdout): on a lossy link the STATUSTEXT
+ * naming a cause may never reach the host, and a failed test still wants to know it. */
+static void log_event(const event_t *event)
+{
+    printf("tdcr-sim: t %.3f s: [%u] %s\n", (double)hal_micros() * 1e-6, (unsigned)event->severity,
+           event->text);
+    fflush(stdout);
+}
+
 int main(int argc, char **argv)
 {
     static const struct option options[] = {
@@ -109,6 +118,7 @@ int main(int argc, char **argv)
         return 1;
     }
     sim_board_set_argv(argv);
+    events_set_observer(log_event);
     signal(SIGTERM, on_signal);
     signal(SIGINT, on_signal);
 
