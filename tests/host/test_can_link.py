@@ -63,7 +63,9 @@ def test_three_controllers_and_host_connections_see_only_their_peer(mav):
         controllers = {n: mavcan(url(sim, 0, local=n), source_system=1, source_component=24 + n) for n in (1, 2, 3)}
         hosts = {n: open_connection(url(sim, n), 255, 190, dialect="tdcr") for n in (1, 2, 3)}
         try:
-            assert sim.wait_clients(6)
+            # The host's three connections (local node 0) share one bus connection; each
+            # controller (its own local node) has its own.
+            assert sim.wait_clients(4) and sim.clients_on_bus() == 4
             for n, conn in controllers.items():
                 for i in range(5):
                     conn.mav.send(cable_state(mav, i, segment=n))

@@ -16,6 +16,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import logging
+import queue
 import threading
 import time
 
@@ -98,6 +99,102 @@ def parse_connection(connection: str) -> CanConnectionSpec:
     return CanConnectionSpec(interface, bus_kwargs, node, local, fd, timeout)
 
 
+class _SharedBus:
+    """One python-can bus per interface, channel and local node id in this process, shared by the
+    connections to every controller on it.
+
+    A host talks to several controllers on one bus: opened once per controller, a USB adapter
+    (slcan, gs_usb) cannot be opened a second time, and on socketcand every connection receives
+    and parses every frame of the bus (three controllers cost three times the host's CPU, and a
+    loaded host fell half a second behind). Here one reader thread receives each frame once and
+    hands it to the connections of its source node (and to those listening to the whole bus).
+    """
+
+    _open: dict[tuple, "_SharedBus"] = {}
+    _registry_lock = threading.Lock()
+
+    def __init__(self, key: tuple, bus):
+        self.key = key
+        self.bus = bus
+        self._send_lock = threading.Lock()
+        self._subscribers: list[tuple[int | None, queue.SimpleQueue]] = []
+        self._subscribers_lock = threading.Lock()
+        self.error: Exception | None = None  # why the reader stopped, if it did
+        self._closed = threading.Event()
+        self._reader = threading.Thread(target=self._read, name=f"can {key[0]}", daemon=True)
+        self._reader.start()
+
+    @classmethod
+    def acquire(cls, spec: CanConnectionSpec, make_bus) -> tuple["_SharedBus", queue.SimpleQueue]:
+        """The shared bus of spec (opened with make_bus() if needed) and a queue of its frames from
+        spec.node (every frame for node=all)."""
+        key = (tuple(sorted(spec.bus_kwargs.items(), key=lambda kv: kv[0])), spec.local)
+        with cls._registry_lock:
+            shared = cls._open.get(key)
+            if shared is None or shared._closed.is_set():
+                shared = cls._open[key] = cls(key, make_bus())
+            frames: queue.SimpleQueue = queue.SimpleQueue()
+            with shared._subscribers_lock:
+                shared._subscribers = shared._subscribers + [(spec.node, frames)]
+        return shared, frames
+
+    def release(self, frames: queue.SimpleQueue) -> None:
+        with self._registry_lock:
+            with self._subscribers_lock:
+                self._subscribers = [s for s in self._subscribers if s[1] is not frames]
+                last = not self._subscribers
+            if last:
+                self._closed.set()
+                if self._open.get(self.key) is self:
+                    del self._open[self.key]
+        if last:
+            self._reader.join(timeout=1.0)
+            self.bus.shutdown()
+
+    def send(self, msg) -> None:
+        with self._send_lock:
+            self.bus.send(msg)
+
+    def _read(self) -> None:
+        while not self._closed.is_set():
+            try:
+                msg = self.bus.recv(timeout=0.05)
+            except Exception as exc:  # python-can's CanError, an adapter unplugged
+                self.error = exc
+                for _, frames in self._subscribers:
+                    frames.put(exc)
+                return
+            if msg is None:
+                continue
+            source = msg.arbitration_id >> framing.SOURCE_SHIFT & framing.NODE_MASK
+            service = msg.arbitration_id >> framing.SERVICE_SHIFT & 1
+            for node, frames in self._subscribers:  # a snapshot: subscribing replaces the list
+                if node is None or node == source or service:
+                    frames.put(msg)
+
+
+class _OwnBus:
+    """A bus handed in by the caller (tests, tools): used by this connection alone, as given."""
+
+    def __init__(self, bus):
+        self.bus = bus
+
+    def send(self, msg) -> None:
+        self.bus.send(msg)
+
+    def recv(self, timeout: float):
+        return self.bus.recv(timeout=timeout)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._shared is not None:
+            self._shared.release(self._frames)
+        else:
+            self._own.close()
+
+
 class mavcan(mavutil.mavfile):
     """A MAVLink connection to one controller (or all, node=all) over a python-can bus."""
 
@@ -109,11 +206,13 @@ class mavcan(mavutil.mavfile):
         self._can = can
         peer = self.spec.node
         if bus is None:
-            bus = can.Bus(**self.spec.bus_kwargs)
-        self.bus = bus
-        if peer is not None:  # hardware filter where the interface has one: frames from the peer only
-            self.bus.set_filters([{"can_id": peer << framing.SOURCE_SHIFT,
-                                   "can_mask": framing.NODE_MASK << framing.SOURCE_SHIFT, "extended": True}])
+            self._shared, self._frames = _SharedBus.acquire(self.spec, lambda: can.Bus(**self.spec.bus_kwargs))
+            self.bus = self._shared.bus
+        else:
+            self._shared, self._frames = None, None
+            self._own = _OwnBus(bus)
+            self.bus = bus
+        self._closed = False
         self.destination = framing.NODE_BROADCAST if peer is None else peer
         self.max_data = framing.FD_MAX_DATA if self.spec.fd else framing.CLASSIC_MAX_DATA
         self.reassembler = Reassembler(node_id=self.spec.local, timeout=self.spec.timeout,
@@ -172,7 +271,7 @@ class mavcan(mavutil.mavfile):
         msg = self._can.Message(arbitration_id=frame.can_id, data=frame.data, is_extended_id=True,
                                 is_fd=self.spec.fd)
         try:
-            self.bus.send(msg)
+            (self._shared or self._own).send(msg)
         except self._can.CanError as exc:
             raise OSError(f"{self.address}: CAN send failed: {exc}") from None
         self.can_frames_sent += 1
@@ -196,7 +295,13 @@ class mavcan(mavutil.mavfile):
         return bool(self._rx)
 
     def close(self) -> None:
-        self.bus.shutdown()
+        if self._closed:
+            return
+        self._closed = True
+        if self._shared is not None:
+            self._shared.release(self._frames)
+        else:
+            self._own.close()
 
     # -- receiving ----------------------------------------------------------------------------
     def _pump(self, timeout: float) -> None:
@@ -214,9 +319,17 @@ class mavcan(mavutil.mavfile):
 
     def _recv_can(self, timeout: float):
         try:
-            return self.bus.recv(timeout=timeout)
+            if self._shared is None:
+                return self._own.recv(timeout)
+            msg = self._frames.get(timeout=timeout) if timeout > 0 else self._frames.get_nowait()
+        except queue.Empty:
+            return None
         except self._can.CanError as exc:
             raise OSError(f"{self.address}: CAN receive failed: {exc}") from None
+        if isinstance(msg, Exception):  # the shared reader stopped: tell every caller from now on
+            self._frames.put(msg)
+            raise OSError(f"{self.address}: CAN receive failed: {msg}")
+        return msg
 
     def _take(self, msg) -> None:
         if msg.is_error_frame or msg.is_remote_frame or not msg.is_extended_id:
