@@ -32,13 +32,13 @@
         <description>Running the homing procedure of MAV_CMD_TDCR_HOME. Returns to DISARMED with TDCR_FAULT_NOT_HOMED cleared when done, or goes to FAULT.</description>
       </entry>
       <entry value="3" name="TDCR_CONTROLLER_STATE_ARMED">
-        <description>Closed-loop control: cables follow the timed setpoints of TDCR_CABLE_SETPOINT. Without a valid setpoint for the watchdog timeout the controller holds position, then disarms with TDCR_FAULT_WATCHDOG_EXPIRED.</description>
+        <description>Closed-loop control: cables follow the timed setpoints of TDCR_CABLE_SETPOINT. Without a valid setpoint for the watchdog timeout the controller holds position, then disarms with TDCR_FAULT_WATCHDOG_EXPIRED. Only the commander (the host, by system and component id, that armed it) may send setpoints, disarm, or set parameters; anyone may e-stop (docs/protocol.md, "One commander").</description>
       </entry>
       <entry value="4" name="TDCR_CONTROLLER_STATE_FAULT">
         <description>A latched fault (see the fault flags) stopped the outputs. Remove the cause, then send MAV_CMD_TDCR_CLEAR_FAULTS; the controller goes to DISARMED.</description>
       </entry>
       <entry value="5" name="TDCR_CONTROLLER_STATE_ESTOP">
-        <description>Emergency stop by MAV_CMD_TDCR_ESTOP: outputs off at once, every command but CLEAR_FAULTS, ESTOP and reboot is refused. Make the robot safe, then send MAV_CMD_TDCR_CLEAR_FAULTS to return to DISARMED.</description>
+        <description>Emergency stop by MAV_CMD_TDCR_ESTOP or the hardware e-stop input: outputs off at once, every command but CLEAR_FAULTS, ESTOP and reboot is refused. Make the robot safe, then send MAV_CMD_TDCR_CLEAR_FAULTS to return to DISARMED.</description>
       </entry>
     </enum>
     <enum name="TDCR_FAULT" bitmask="true">
@@ -53,7 +53,7 @@
         <description>Latched. An encoder changed by more counts in one control tick than the actuator can physically move: electrical noise, a loose connector or a counter reset. The position is no longer trusted, so TDCR_FAULT_NOT_HOMED is set too. Remedy: check the encoder wiring and shielding; clear faults and home again.</description>
       </entry>
       <entry value="8" name="TDCR_FAULT_STROKE_LIMIT">
-        <description>Latched. An actuator reached a soft stroke limit (parameters, default 0 - 150 mm) while driving outward; it was stopped. Remedy: command cable lengths within the limits (the host's inverse kinematics should never ask for them: report it), check the zero offsets; clear faults.</description>
+        <description>Latched. An actuator's measured position went beyond a soft stroke limit (parameters, default 0 - 150 mm) while it was driven further outward; it was stopped. This check trusts the encoder: a reversed encoder is caught by TDCR_FAULT_FOLLOWING_ERROR and TDCR_FAULT_ENCODER_DIRECTION instead. Remedy: command cable lengths within the limits (the host's inverse kinematics should never ask for them: report it), check the zero offsets; clear faults.</description>
       </entry>
       <entry value="16" name="TDCR_FAULT_SETPOINT_INVALID">
         <description>Latched. A setpoint was rejected: NaN or infinite value, a length outside the cable limits, a velocity above the speed limit, a target time too far in the past or future, or a segment index this controller does not drive. The robot did not move on it; the count is in TDCR_CONTROLLER_STATUS.setpoints_rejected and a STATUSTEXT says why. Remedy: fix the host's trajectory; clear faults.</description>
@@ -74,7 +74,7 @@
         <description>Latched. The last reset was caused by the hardware watchdog: the firmware hung or a tick ran far too long. Remedy: report it with the firmware version (unless it was the test command MAV_CMD_TDCR_TEST_HANG); clear faults.</description>
       </entry>
       <entry value="1024" name="TDCR_FAULT_CONFIG_INVALID">
-        <description>Latched. The parameters are inconsistent (e.g. an actuator count other than 3 or 6, a lower stroke limit above the upper one, zero counts per mm): outputs stay off. Remedy: correct the parameters named in the STATUSTEXT, save, reboot.</description>
+        <description>The parameters are inconsistent (e.g. an actuator count other than 3 or 6, a lower stroke limit above the upper one, a home length outside the stroke, a stall duty above the homing duty): set while the inconsistency lasts, and latched when found at boot (the controller then starts in FAULT). Arming and homing are refused meanwhile, with a STATUSTEXT naming the rule. Remedy: correct the parameters named in the STATUSTEXT (PARAM_SET refuses values that break a cross-check and says which); save; clear faults.</description>
       </entry>
       <entry value="2048" name="TDCR_FAULT_HOMING_FAILED">
         <description>Latched. Homing did not reach its end stop within the homing travel and time (parameters): the actuator did not move, moved the wrong way, or its end stop is missing. TDCR_FAULT_NOT_HOMED stays set. Remedy: check that the actuator moves and the direction (sign) parameter; clear faults and home again.</description>
@@ -83,7 +83,13 @@
         <description>Latched. Saving the parameters (MAV_CMD_PREFLIGHT_STORAGE) failed to erase, write or verify a flash page; the previous good copy is kept and used at the next boot. Remedy: save again; if it keeps failing the flash is worn or the board faulty: replace it.</description>
       </entry>
       <entry value="8192" name="TDCR_FAULT_ESTOP">
-        <description>Latched. An emergency stop was commanded (MAV_CMD_TDCR_ESTOP) and the controller is in ESTOP with its outputs off. Remedy: make the robot safe, then send MAV_CMD_TDCR_CLEAR_FAULTS.</description>
+        <description>Latched. An emergency stop was commanded (MAV_CMD_TDCR_ESTOP, from any host) or the board's hardware e-stop input is asserted; the controller is in ESTOP with its outputs and the driver-enable line off. Remedy: make the robot safe, release the e-stop button, then send MAV_CMD_TDCR_CLEAR_FAULTS (refused while the input is still asserted).</description>
+      </entry>
+      <entry value="16384" name="TDCR_FAULT_FOLLOWING_ERROR">
+        <description>Latched. Armed or homing, an actuator's measured position stayed further than FOLLOW_ERR_MM from the speed-limited reference it follows for FOLLOW_ERR_MS: a wrong encoder direction (ACTn_ENC_REV) or a swapped encoder cable (the controller then drives away from the target), a jammed or overloaded actuator, a motor not powered, or a plan faster than the actuator. Outputs off. Remedy: check that the actuator moves when driven and that ACTn_ENC_REV matches its wiring (the encoder count must rise when the actuator extends); clear faults and home again.</description>
+      </entry>
+      <entry value="32768" name="TDCR_FAULT_ENCODER_DIRECTION">
+        <description>Latched. An actuator was driven in one direction at a duty of at least ENC_DIR_DUTY for ENC_DIR_MS while its encoder moved the other way, or (except while seeking the end stop during homing) not at all: the encoder direction parameter ACTn_ENC_REV is wrong, the encoder's A/B wires or the motor wires are swapped, or the motor does not turn. Outputs off. Remedy: with the robot safe, drive the actuator briefly and check that the encoder count rises when it extends; fix ACTn_ENC_REV or the wiring; clear faults and home again.</description>
       </entry>
     </enum>
     <enum name="TDCR_SETPOINT_FLAGS" bitmask="true">
@@ -134,7 +140,7 @@
     <enum name="MAV_CMD">
       <description>Commands of the tdcr dialect, sent with COMMAND_LONG to a segment controller and always answered with COMMAND_ACK.</description>
       <entry value="31100" name="MAV_CMD_TDCR_HOME" hasLocation="false" isDestination="false">
-        <description>Reference the actuator positions (homing). Accepted only in DISARMED (else MAV_RESULT_TEMPORARILY_REJECTED); the ACK (MAV_RESULT_ACCEPTED) means homing started; the state is HOMING while it runs and returns to DISARMED with TDCR_FAULT_NOT_HOMED cleared when done, or FAULT if it fails.</description>
+        <description>Reference the actuator positions (homing). Accepted only in DISARMED (else MAV_RESULT_TEMPORARILY_REJECTED; a retry of the command that started the homing, confirmation above 0, is answered MAV_RESULT_IN_PROGRESS) and with a consistent configuration (else MAV_RESULT_DENIED with a STATUSTEXT); the host that starts it is the controller's commander until homing ends. The ACK (MAV_RESULT_ACCEPTED) means homing started; the state is HOMING while it runs and returns to DISARMED with TDCR_FAULT_NOT_HOMED cleared when done, or FAULT if it fails.</description>
         <param index="1" label="Segment" minValue="-1" maxValue="255" increment="1">Robot-wide segment index to home, or -1 for every segment of this controller.</param>
         <param index="2" label="Method" enum="TDCR_HOME_METHOD">Homing method.</param>
         <param index="3" reserved="true" default="0"/>
@@ -155,6 +161,16 @@
       </entry>
       <entry value="31102" name="MAV_CMD_TDCR_ESTOP" hasLocation="false" isDestination="false">
         <description>Emergency stop: outputs off at once (before the ACK is sent), state ESTOP, setpoint queues emptied. Accepted in every state. Leave it with MAV_CMD_TDCR_CLEAR_FAULTS.</description>
+        <param index="1" reserved="true" default="0"/>
+        <param index="2" reserved="true" default="0"/>
+        <param index="3" reserved="true" default="0"/>
+        <param index="4" reserved="true" default="0"/>
+        <param index="5" reserved="true" default="0"/>
+        <param index="6" reserved="true" default="0"/>
+        <param index="7" reserved="true" default="0"/>
+      </entry>
+      <entry value="31103" name="MAV_CMD_TDCR_RELEASE" hasLocation="false" isDestination="false">
+        <description>Stop being this controller's commander while leaving it ARMED and holding, so that the next host to arm it (MAV_CMD_COMPONENT_ARM_DISARM param1 = 1, "claim") or to send it a setpoint drives it: what `tdcr arm` does before it exits. Only the commander may release (MAV_RESULT_DENIED for any other host, with a STATUSTEXT naming the commander); MAV_RESULT_TEMPORARILY_REJECTED unless ARMED. The hold still ends after ARM_IDLE_MS without setpoints.</description>
         <param index="1" reserved="true" default="0"/>
         <param index="2" reserved="true" default="0"/>
         <param index="3" reserved="true" default="0"/>
@@ -231,6 +247,14 @@
       <field type="uint16_t" name="loop_time_avg" units="us">Mean control tick duration over the last second.</field>
       <field type="uint8_t" name="state" enum="TDCR_CONTROLLER_STATE">State of the controller.</field>
       <field type="uint8_t" name="reset_cause" enum="TDCR_RESET_CAUSE">Why the controller last started.</field>
+      <field type="uint32_t" name="rx_crc_errors">Received frames dropped for a bad CRC (or CRC_EXTRA: a message id this firmware does not know) since boot.</field>
+      <field type="uint32_t" name="rx_parser_drops">Frame candidates the receiver dropped for another reason since boot: a bad header, or a frame cut short (a complete frame found inside it).</field>
+      <field type="uint32_t" name="rx_overruns">Received bytes lost before the firmware could parse them since boot (serial overrun or framing error, receive buffer full).</field>
+      <field type="uint32_t" name="can_errors">CAN frames lost since boot (reassembly drops, receive FIFO overruns, bus-off events); 0 on a serial link.</field>
+      <field type="uint32_t" name="events_dropped">STATUSTEXT messages dropped because the controller's message queue was full, since boot.</field>
+      <field type="uint32_t" name="tx_dropped">Telemetry frames not sent because the transmit buffer was full, since boot (replies are never dropped).</field>
+      <field type="uint8_t" name="commander_system">System id of the host that drives this controller (armed it or started homing), 0 when none: only that host's arm, setpoint, homing and parameter commands are accepted until the controller leaves ARMED or HOMING.</field>
+      <field type="uint8_t" name="commander_component">Component id of that host, 0 when none.</field>
     </message>
   </messages>
 </mavlink>

@@ -50,6 +50,43 @@ static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
     return now_us - quiet_since >= act->config.stall_us;
 }
 
+/* Counts the wrong way that are still taken for jitter (an actuator pushing on its end stop
+ * may rock by a count), not for a reversed encoder. */
+#define DIRECTION_JITTER_COUNTS 1
+
+/* Direction plausibility. A drive is a run of ticks at |duty| >= direction_duty with one
+ * sign; from direction_us into it, the encoder's net count since it began must have moved that
+ * way (or, where standing still is allowed, at least not the other way). */
+static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
+                                  bool still_allowed)
+{
+    const actuator_config_t *cfg = &act->config;
+    int8_t direction = duty >= cfg->direction_duty ? 1 : (duty <= -cfg->direction_duty ? -1 : 0);
+    int32_t count = act->encoder.count;
+    if (direction != act->drive_direction) {
+        act->drive_direction = direction;
+        act->drive_since_us = now_us;
+        act->drive_start_count = count;
+        return false;
+    }
+    if (direction == 0 || now_us - act->drive_since_us < cfg->direction_us) {
+        return false;
+    }
+    int32_t progress = (count - act->drive_start_count) * direction;
+    return progress < -DIRECTION_JITTER_COUNTS || (progress <= 0 && !still_allowed);
+}
+
+/* Following error: beyond follow_error_mm continuously for follow_error_us. */
+static bool following_too_far(actuator_t *act, float position_mm, uint64_t now_us)
+{
+    bool far = fabsf(act->reference_mm - position_mm) > act->config.follow_error_mm;
+    if (far && !act->following_far) {
+        act->following_far_since_us = now_us;
+    }
+    act->following_far = far;
+    return far && now_us - act->following_far_since_us >= act->config.follow_error_us;
+}
+
 float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
                        uint64_t now_us)
 {
@@ -83,6 +120,12 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
         (position < cfg->min_mm - cfg->limit_margin_mm && duty < 0.0f)) {
         act->faults |= FAULT_STROKE_LIMIT;
     }
+    if (following_too_far(act, position, now_us)) {
+        act->faults |= FAULT_FOLLOWING_ERROR;
+    }
+    if (direction_implausible(act, duty, now_us, false)) {
+        act->faults |= FAULT_ENCODER_DIRECTION;
+    }
     act->duty = duty;
     return duty;
 }
@@ -90,6 +133,9 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
 bool actuator_home_step(actuator_t *act, uint64_t now_us)
 {
     float duty = -act->config.home_duty;
+    if (direction_implausible(act, duty, now_us, true)) {
+        act->faults |= FAULT_ENCODER_DIRECTION;
+    }
     if (update_stall(act, duty, now_us)) {
         /* The end stop is reached: this is position 0. */
         encoder_set_position_mm(&act->encoder, 0.0f);
@@ -104,6 +150,8 @@ void actuator_stop(actuator_t *act)
 {
     act->duty = 0.0f;
     act->driving = false;
+    act->following_far = false;
+    act->drive_direction = 0;
     pid_reset(&act->pid);
     act->reference_mm = encoder_position_mm(&act->encoder);
 }

@@ -26,6 +26,11 @@ typedef struct {
     float cable_zero_mm;        /* cable length when the actuator is at position 0          */
     bool cable_reversed;        /* true: extending the actuator shortens the cable          */
     float home_duty;            /* |duty| used to drive into the retracted end stop         */
+    float follow_error_mm;      /* |reference - measured| beyond this ...                   */
+    uint32_t follow_error_us;   /* ... for this long: FAULT_FOLLOWING_ERROR                 */
+    float direction_duty;       /* |duty| at or above this is a drive in one direction ...  */
+    uint32_t direction_us;      /* ... which must show encoder motion that way within this,
+                                   else FAULT_ENCODER_DIRECTION                             */
 } actuator_config_t;
 
 typedef struct {
@@ -36,7 +41,12 @@ typedef struct {
     float duty;                 /* last output, -1..1                                       */
     bool driving;               /* |duty| >= stall_duty at the last step                    */
     uint64_t driving_since_us;
-    fault_mask_t faults;        /* FAULT_ENCODER_STALL / FAULT_ENCODER_JUMP seen by this actuator   */
+    bool following_far;         /* the following error is beyond its limit ...              */
+    uint64_t following_far_since_us; /* ... since this time                                 */
+    int8_t drive_direction;     /* +1 / -1 while driven at |duty| >= direction_duty, else 0 */
+    uint64_t drive_since_us;    /* start of that drive ...                                  */
+    int32_t drive_start_count;  /* ... and the encoder count then                           */
+    fault_mask_t faults;        /* faults seen by this actuator since the controller took them */
 } actuator_t;
 
 /* Start at the current raw encoder count (position 0, unhomed), reference there, output 0. */
@@ -51,12 +61,22 @@ void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
 
 /* Follow target_mm moving at target_velocity_mm_s (clamped to the soft limits, rate-limited
  * to speed_max) for dt_s seconds; returns the duty -1..1. Sets FAULT_ENCODER_STALL when
- * driving without motion and FAULT_STROKE_LIMIT when driving outward beyond a limit. */
+ * driving without motion, FAULT_STROKE_LIMIT when driving outward beyond a limit,
+ * FAULT_FOLLOWING_ERROR when the measured position stays too far from the reference and
+ * FAULT_ENCODER_DIRECTION when a drive does not move the encoder its way.
+ *
+ * Why the last two: a reversed encoder (ACTn_ENC_REV wrong, swapped A/B wires) reads the
+ * actuator moving away from the target while it moves toward it, so the PID drives harder and
+ * the actuator runs at full speed past the target; the measured position, which the stroke
+ * check trusts, goes the other way. Only the reference and the drive direction, which do not
+ * come from the encoder, reveal it. */
 float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
                        uint64_t now_us);
 
 /* Drive toward the retracted end stop at home_duty; returns true once it has stalled there
- * (no edge for stall_us), at which point the position is set to 0 and the output to 0. */
+ * (no edge for stall_us), at which point the position is set to 0 and the output to 0. Sets
+ * FAULT_ENCODER_DIRECTION when the encoder moves the other way (standing still is what the
+ * end stop looks like, so only a wrong-way count is a fault here). */
 bool actuator_home_step(actuator_t *act, uint64_t now_us);
 
 /* Stop: output 0, PID cleared, reference = measured position (so re-arming holds still). */

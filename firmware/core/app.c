@@ -32,12 +32,21 @@ static void read_encoders(app_t *app, uint16_t raw[MAX_ACTUATORS])
     }
 }
 
+/* PWM, and the drivers' enable line: on only while the state may drive (ARMED, HOMING), so a
+ * stray duty (a port bug, a glitch on the PWM pin) cannot move anything in any other state. */
 static void write_outputs(const app_t *app)
 {
+    bool active = controller_outputs_active(&app->controller);
+    if (!active) {
+        hal_driver_enable(false);   /* off before the duties, which are 0 then anyway */
+    }
     for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
-        float duty = app->controller.duty[i];
+        float duty = active ? app->controller.duty[i] : 0.0f;
         duty = duty > 1.0f ? 1.0f : (duty < -1.0f ? -1.0f : duty);
         hal_pwm_set(i, (int16_t)(duty * (float)HAL_PWM_MAX));
+    }
+    if (active) {
+        hal_driver_enable(true);
     }
 }
 
@@ -52,15 +61,24 @@ static void apply_overrides(const app_options_t *options)
     }
 }
 
-/* Rebuild controller configuration after a parameter change (actuator count needs a reboot). */
-static void refresh_configuration(app_t *app)
+void app_refresh_configuration(app_t *app)
 {
     if (app->params_seen == params_generation()) {
         return;
     }
     controller_settings_t settings;
     actuator_config_t configs[MAX_ACTUATORS];
-    settings_from_params(&settings, configs, true);
+    settings_from_params(&settings, configs, false);
+    /* Say it once when the configuration turns inconsistent (provisioning passes through such
+     * states between two writes: no message per write), and when it is consistent again. */
+    if (settings.config_valid != app->controller.settings.config_valid) {
+        char why[SETTINGS_WHY_LEN];
+        if (settings_consistent(why)) {
+            events_post(EVENT_NOTICE, "config consistent again");
+        } else {
+            events_post(EVENT_WARNING, "config: needs %s", why);
+        }
+    }
     controller_configure(&app->controller, &settings, configs);
     app->params_seen = params_generation();
 }
@@ -133,6 +151,8 @@ void app_control_tick(app_t *app, uint64_t now_us)
 {
     uint16_t raw[MAX_ACTUATORS];
     read_encoders(app, raw);
+    /* Sampled before the controller runs, so the tick that sees the button computes 0. */
+    controller_estop_input(&app->controller, hal_estop_input(), now_us);
     controller_tick(&app->controller, raw, now_us, (float)app->period_us * 1e-6f);
     write_outputs(app);
     hal_watchdog_kick();
@@ -176,7 +196,7 @@ void app_poll(void)
     }
 
     if (now >= app->next_tick_us) {
-        refresh_configuration(app);
+        app_refresh_configuration(app);
         uint32_t started = hal_micros();
         app_control_tick(app, now);
         account_tick_time(app, (uint32_t)(hal_micros() - started));
@@ -224,12 +244,17 @@ bool app_reload_params(app_t *app)
 bool app_reset_params(app_t *app, bool keep_identity)
 {
     params_reset_defaults(keep_identity);
+    if (keep_identity) {
+        /* Defaults plus identity as one new copy, the way every save goes (the other page,
+         * header last): a power cut at any point leaves either the old copy or the new one,
+         * both with the identity. Erasing first would leave none between erase and write. */
+        return app_save_params(app);
+    }
     if (!param_store_erase()) {
         controller_raise(&app->controller, FAULT_PARAM_STORE_WRITE, "erase failed");
         return false;
     }
-    /* With identity kept, store it at once so the controller still knows who it is. */
-    return keep_identity ? app_save_params(app) : true;
+    return true;
 }
 
 void app_request_reboot(app_t *app)

@@ -66,6 +66,11 @@ app_t *app_instance(void);
 /* Run one control tick at now_us regardless of the schedule (bench, tests). */
 void app_control_tick(app_t *app, uint64_t now_us);
 
+/* Rebuild the controller's configuration if a parameter changed since it was built (the tick
+ * does it first thing; the link before arming or homing, so a PARAM_SET in the same poll
+ * counts). */
+void app_refresh_configuration(app_t *app);
+
 /* Services the link invokes. */
 void app_estop(app_t *app);                 /* outputs to 0 on the hal at once             */
 bool app_save_params(app_t *app);           /* false: saving failed (fault raised)        */

@@ -232,3 +232,8 @@ void can_serial_restart_partial(can_serial_t *s)
 {
     can_tx_restart_partial(&s->tx);
 }
+
+uint32_t can_serial_frames_lost(const can_serial_t *s)
+{
+    return s->rx.stats.frames_lost + s->stats.frames_dropped_rx_full;
+}

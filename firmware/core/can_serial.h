@@ -75,6 +75,10 @@ size_t can_serial_read(can_serial_t *s, uint8_t *buf, size_t max);
 bool can_serial_poll(can_serial_t *s, const can_driver_t *driver, uint32_t now_us,
                      uint8_t *assigned);
 
+/* MAVLink frames from the bus known lost on the way to the link (reassembly drops, orphans,
+ * no room in the byte ring): the CAN share of the loss the controller reports. */
+uint32_t can_serial_frames_lost(const can_serial_t *s);
+
 /* Bus-off recovery or a mailbox abort: resend partly sent frames from their first fragment. */
 void can_serial_restart_partial(can_serial_t *s);
 

@@ -23,6 +23,8 @@ static const char *fault_name(fault_mask_t bit)
     case FAULT_HOMING_FAILED: return "homing failed";
     case FAULT_PARAM_STORE_WRITE: return "param save failed";
     case FAULT_ESTOP: return "E-STOP";
+    case FAULT_FOLLOWING_ERROR: return "following error";
+    case FAULT_ENCODER_DIRECTION: return "encoder direction";
     default: return "fault";
     }
 }
@@ -76,6 +78,11 @@ void controller_configure(controller_t *c, const controller_settings_t *settings
     for (uint8_t i = 0; i < count; i++) {
         actuator_configure(&c->actuators[i], &configs[i]);
     }
+    if (!c->settings.config_valid && controller_outputs_active(c)) {
+        /* Unreachable through PARAM_SET (what a rule ties is read-only while active), but
+         * never drive on an inconsistent configuration. */
+        controller_raise(c, FAULT_CONFIG_INVALID, "while driving");
+    }
 }
 
 void controller_init(controller_t *c, const controller_settings_t *settings,
@@ -99,6 +106,9 @@ void controller_init(controller_t *c, const controller_settings_t *settings,
 fault_mask_t controller_fault_flags(const controller_t *c)
 {
     fault_mask_t flags = c->faults;
+    if (!c->settings.config_valid) {
+        flags |= FAULT_CONFIG_INVALID;
+    }
     for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
         if (!c->homed[i]) {
             flags |= FAULT_NOT_HOMED;
@@ -160,8 +170,24 @@ controller_result_t controller_arm(controller_t *c, uint64_t now_us)
     if (c->settings.segment_base == 255) {
         return CTRL_DENIED_UNASSIGNED;
     }
+    if (!c->settings.config_valid) {
+        return CTRL_DENIED_CONFIG;
+    }
     if (controller_fault_flags(c) & FAULT_NOT_HOMED) {
         return CTRL_DENIED_NOT_HOMED;
+    }
+    /* Arming holds the measured positions, but the reference is clamped to the soft limits: an
+     * actuator beyond one (limits changed while disarmed) would drive to it with no setpoint. */
+    for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
+        const actuator_config_t *cfg = &c->actuators[i].config;
+        float at = actuator_position_mm(&c->actuators[i]);
+        float band = c->settings.in_position_mm;
+        if (at < cfg->min_mm - band || at > cfg->max_mm + band) {
+            events_post(EVENT_WARNING, "arm refused: ACT%u at %.1f mm, limits %.1f..%.1f",
+                        (unsigned)(i + 1), (double)at, (double)cfg->min_mm, (double)cfg->max_mm);
+            events_post(EVENT_WARNING, "remedy: home again, or fix STROKE_MIN/MAX");
+            return CTRL_DENIED_LIMITS;
+        }
     }
     stop_outputs(c);                 /* PID reset, references = measured positions */
     hold_measured(c, now_us);
@@ -195,6 +221,9 @@ controller_result_t controller_home(controller_t *c, int segment, home_method_t 
     if (segment < -1 || segment >= c->segment_count ||
         (method != HOME_END_STOP && method != HOME_CURRENT)) {
         return CTRL_INVALID_ARGUMENT;
+    }
+    if (!c->settings.config_valid) {
+        return CTRL_DENIED_CONFIG;
     }
     uint8_t mask = 0;
     for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
@@ -230,12 +259,25 @@ controller_result_t controller_home(controller_t *c, int segment, home_method_t 
     return CTRL_OK;
 }
 
-void controller_estop(controller_t *c, uint64_t now_us)
+static void estop(controller_t *c, uint64_t now_us, const char *why)
 {
     stop_outputs(c);
     hold_measured(c, now_us);
-    controller_raise(c, FAULT_ESTOP, "commanded");
+    controller_raise(c, FAULT_ESTOP, why);
     c->state = CTRL_ESTOP;
+}
+
+void controller_estop(controller_t *c, uint64_t now_us)
+{
+    estop(c, now_us, "commanded");
+}
+
+void controller_estop_input(controller_t *c, bool asserted, uint64_t now_us)
+{
+    if (asserted && !(c->estop_input && c->state == CTRL_ESTOP)) {
+        estop(c, now_us, "hardware input");
+    }
+    c->estop_input = asserted;
 }
 
 bool controller_clear_faults(controller_t *c, fault_mask_t mask)
@@ -246,6 +288,11 @@ bool controller_clear_faults(controller_t *c, fault_mask_t mask)
     c->faults &= ~mask;
     if (!c->settings.config_valid) {
         c->faults |= FAULT_CONFIG_INVALID;   /* its cause is still there */
+    }
+    if (c->estop_input) {
+        c->faults |= FAULT_ESTOP;            /* the button is still pressed: stay stopped */
+        events_post(EVENT_WARNING, "E-STOP input still asserted: release it first");
+        return false;
     }
     if (c->state == CTRL_FAULT || c->state == CTRL_ESTOP) {
         enter(c, CTRL_DISARMED);

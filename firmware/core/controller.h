@@ -40,6 +40,8 @@ typedef enum {
     CTRL_DENIED_FAULTS,      /* latched faults must be cleared first    */
     CTRL_DENIED_NOT_HOMED,   /* positions are not referenced           */
     CTRL_DENIED_UNASSIGNED,  /* segment index not configured           */
+    CTRL_DENIED_CONFIG,      /* parameters inconsistent (settings say which rule) */
+    CTRL_DENIED_LIMITS,      /* an actuator is outside its soft limits (STATUSTEXT says which) */
     CTRL_INVALID_ARGUMENT,   /* unknown segment or method              */
     CTRL_REJECTED,           /* setpoint refused (reason in a STATUSTEXT) */
 } controller_result_t;
@@ -59,6 +61,8 @@ typedef struct {
     uint32_t home_timeout_us;        /* whole homing procedure                             */
     float home_position_mm[MAX_ACTUATORS]; /* where homing leaves each actuator (stroke mm) */
     float home_settle_mm;            /* homing return is done within this of home          */
+    float in_position_mm;            /* PID band with output 0: arming this far beyond a soft
+                                        limit holds still, further would drive to the limit  */
 } controller_settings_t;
 
 typedef enum { HOMING_SEEK, HOMING_RETURN } homing_phase_t;
@@ -82,6 +86,7 @@ typedef struct {
     uint8_t homing_seek_done;              /* of those, the ones at their end stop           */
     uint64_t homing_started_us;
     uint32_t setpoints_accepted, setpoints_rejected;
+    bool estop_input;                      /* the board's e-stop input is asserted now      */
 } controller_t;
 
 /* Start in BOOT with outputs off, unhomed; raw[] are the encoder counters now. */
@@ -95,6 +100,9 @@ void controller_configure(controller_t *c, const controller_settings_t *settings
 /* One control tick: read raw[] encoder counters, run the state machine, fill c->duty. */
 void controller_tick(controller_t *c, const uint16_t raw[], uint64_t now_us, float dt_s);
 
+/* Arm: hold the measured positions. Refused (and why posted, except for CTRL_DENIED_CONFIG,
+ * whose rule the caller names) unless DISARMED, fault-free, assigned, homed, consistently
+ * configured and every actuator within its soft limits. */
 controller_result_t controller_arm(controller_t *c, uint64_t now_us);
 controller_result_t controller_disarm(controller_t *c);
 /* Home the actuators of local segment `segment` (-1 = all of this controller). */
@@ -102,8 +110,12 @@ controller_result_t controller_home(controller_t *c, int segment, home_method_t 
                                     uint64_t now_us);
 /* Outputs off at once, queues emptied, state ESTOP. Always succeeds. */
 void controller_estop(controller_t *c, uint64_t now_us);
+/* The board's hardware e-stop input as sampled this tick: asserted latches ESTOP at once (as
+ * controller_estop); while it stays asserted, clearing faults keeps ESTOP. */
+void controller_estop_input(controller_t *c, bool asserted, uint64_t now_us);
 /* Clear the latched faults in mask (0 = all); leaves FAULT/ESTOP for DISARMED. Returns true
- * when every requested fault is gone (a present cause keeps its bit). */
+ * when every requested fault is gone (a present cause keeps its bit: an inconsistent
+ * configuration, an asserted e-stop input, which also keeps the state ESTOP). */
 bool controller_clear_faults(controller_t *c, fault_mask_t mask);
 
 /* Latch fault bits (announcing each new one); in ARMED or HOMING this stops the outputs. */
@@ -116,7 +128,7 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
                                         const float velocity_mm_s[], bool clear_queue,
                                         uint64_t now_us);
 
-/* Latched faults plus current conditions (NOT_HOMED), as sent in telemetry. */
+/* Latched faults plus current conditions (NOT_HOMED, CONFIG_INVALID), as sent in telemetry. */
 fault_mask_t controller_fault_flags(const controller_t *c);
 
 /* Whether outputs may be non-zero in the current state. */

@@ -24,7 +24,9 @@ enum {
     FAULT_CONFIG_INVALID = 1u << 10,    /* parameters inconsistent: outputs stay off        */
     FAULT_HOMING_FAILED = 1u << 11,     /* no end stop within the homing travel and time    */
     FAULT_PARAM_STORE_WRITE = 1u << 12, /* saving parameters failed; old copy kept          */
-    FAULT_ESTOP = 1u << 13,             /* e-stop commanded                                 */
+    FAULT_ESTOP = 1u << 13,             /* e-stop commanded or the e-stop input asserted    */
+    FAULT_FOLLOWING_ERROR = 1u << 14,   /* measured stayed too far from the reference       */
+    FAULT_ENCODER_DIRECTION = 1u << 15, /* driven one way, encoder moved the other or not   */
 };
 
 /* Bits that are conditions (recomputed, never latched, not cleared by command). */

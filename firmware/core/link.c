@@ -9,6 +9,7 @@
 #include "core/faults.h"
 #include "core/param_store.h"
 #include "core/params.h"
+#include "core/settings.h"
 #include "tdcr_dialect.h"
 
 /* The core's numbers are the dialect's: break the build if either side changes alone. */
@@ -26,6 +27,8 @@ _Static_assert((int)FAULT_CONFIG_INVALID == (int)TDCR_FAULT_CONFIG_INVALID, "fau
 _Static_assert((int)FAULT_HOMING_FAILED == (int)TDCR_FAULT_HOMING_FAILED, "fault bits");
 _Static_assert((int)FAULT_PARAM_STORE_WRITE == (int)TDCR_FAULT_PARAM_STORE_WRITE, "fault bits");
 _Static_assert((int)FAULT_ESTOP == (int)TDCR_FAULT_ESTOP, "fault bits");
+_Static_assert((int)FAULT_FOLLOWING_ERROR == (int)TDCR_FAULT_FOLLOWING_ERROR, "fault bits");
+_Static_assert((int)FAULT_ENCODER_DIRECTION == (int)TDCR_FAULT_ENCODER_DIRECTION, "fault bits");
 _Static_assert((int)CTRL_BOOT == (int)TDCR_CONTROLLER_STATE_BOOT &&
                    (int)CTRL_DISARMED == (int)TDCR_CONTROLLER_STATE_DISARMED &&
                    (int)CTRL_HOMING == (int)TDCR_CONTROLLER_STATE_HOMING &&
@@ -43,6 +46,7 @@ _Static_assert((int)HAL_RESET_HW_WATCHDOG == (int)TDCR_RESET_CAUSE_HW_WATCHDOG, 
 #define STATUS_DEFAULT_US 1000000         /* 1 Hz  */
 #define MESSAGE_INTERVAL_MIN_US 2000
 #define TEST_HANG_MAGIC 4711
+#define FOREIGN_SETPOINT_NOTICE_US 1000000   /* one STATUSTEXT a second about foreign setpoints */
 
 #define FIRMWARE_VERSION_WORD                                                           \
     (((uint32_t)FIRMWARE_VERSION_MAJOR << 24) | ((uint32_t)FIRMWARE_VERSION_MINOR << 16) | \
@@ -71,6 +75,8 @@ void link_init(link_t *link, uint8_t sysid, uint8_t compid, uint64_t now_us)
     link->next_status_us = now_us;
     link->param_stream_next = -1;
     link->segment_info_pending = 0xFF;
+    tdcr_rx_init(&link->rx);
+    commander_reset(&link->commander);
     mavlink_get_channel_status(MAVLINK_COMM_0)->flags &= (uint8_t)~MAVLINK_STATUS_FLAG_OUT_MAVLINK1;
 }
 
@@ -127,8 +133,8 @@ static void send_heartbeat(app_t *app)
     link_t *link = &app->link;
     controller_state_t state = app->controller.state;
     uint8_t base_mode = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-    if (state == CTRL_ARMED) {
-        base_mode |= MAV_MODE_FLAG_SAFETY_ARMED;
+    if (controller_outputs_active(&app->controller)) {
+        base_mode |= MAV_MODE_FLAG_SAFETY_ARMED;   /* homing drives the outputs too */
     }
     mavlink_message_t msg;
     mavlink_msg_heartbeat_pack_chan(link->sysid, link->compid, MAVLINK_COMM_0, &msg,
@@ -148,6 +154,15 @@ static void send_statustext(link_t *link, const event_t *e)
     mavlink_msg_statustext_pack_chan(link->sysid, link->compid, MAVLINK_COMM_0, &msg,
                                      e->severity, text, 0, 0);
     queue_frame(link, &msg, true);
+}
+
+/* Queued STATUSTEXTs out now, so a reason reaches the host before the reply it explains. */
+static void send_pending_events(link_t *link)
+{
+    event_t e;
+    while (tx_free(link) >= MAVLINK_MAX_PACKET_LEN && events_pop(&e)) {
+        send_statustext(link, &e);
+    }
 }
 
 static bool send_param_value(link_t *link, int id)
@@ -219,12 +234,21 @@ static void send_cable_state(app_t *app, uint8_t segment)
 static void send_controller_status(app_t *app, bool essential)
 {
     const controller_t *c = &app->controller;
+    const link_t *link = &app->link;
+    hal_link_counters_t lost;
+    hal_link_counters(&lost);
+    uint8_t commander_system, commander_component;
+    commander_current(&link->commander, controller_outputs_active(c), &commander_system,
+                      &commander_component);
     mavlink_message_t msg;
     mavlink_msg_tdcr_controller_status_pack_chan(
-        app->link.sysid, app->link.compid, MAVLINK_COMM_0, &msg, app->now_us, app->ticks,
+        link->sysid, link->compid, MAVLINK_COMM_0, &msg, app->now_us, app->ticks,
         controller_fault_flags(c), app->loop_time_max_us, c->setpoints_accepted,
         c->setpoints_rejected, (uint16_t)app->period_us, app->loop_time_avg_us,
-        (uint8_t)c->state, (uint8_t)app->reset_cause);
+        (uint8_t)c->state, (uint8_t)app->reset_cause, link->rx.crc_errors,
+        link->rx.frames_bad - link->rx.crc_errors, lost.rx_overruns + link->rx.overruns,
+        lost.can_errors, events_dropped(), link->frames_dropped_tx, commander_system,
+        commander_component);
     queue_frame(&app->link, &msg, essential);
 }
 
@@ -296,10 +320,7 @@ void link_transmit(app_t *app, uint64_t now_us)
         send_heartbeat(app);
         link->next_heartbeat_us = now_us + HEARTBEAT_INTERVAL_US;
     }
-    event_t e;
-    while (tx_free(link) >= MAVLINK_MAX_PACKET_LEN && events_pop(&e)) {
-        send_statustext(link, &e);
-    }
+    send_pending_events(link);
     for (uint8_t s = 0; s < app->controller.segment_count; s++) {
         if ((link->segment_info_pending & (1u << s)) && send_segment_info(app, s)) {
             link->segment_info_pending &= (uint8_t)~(1u << s);
@@ -355,6 +376,14 @@ static uint8_t result_of(controller_result_t r, const char *what)
     case CTRL_DENIED_UNASSIGNED:
         events_post(EVENT_WARNING, "%s refused: SEG_INDEX not assigned", what);
         return MAV_RESULT_DENIED;
+    case CTRL_DENIED_CONFIG: {
+        char why[SETTINGS_WHY_LEN] = "parameters inconsistent";
+        settings_consistent(why);
+        events_post(EVENT_WARNING, "%s refused: config needs %s", what, why);
+        return MAV_RESULT_DENIED;
+    }
+    case CTRL_DENIED_LIMITS:
+        return MAV_RESULT_DENIED;   /* the controller named actuator, position and limits */
     default:
         events_post(EVENT_WARNING, "%s refused: bad argument", what);
         return MAV_RESULT_DENIED;
@@ -440,29 +469,74 @@ static uint8_t storage_command(app_t *app, float action)
     return MAV_RESULT_UNSUPPORTED;
 }
 
-/* Execute one command; the caller sends the ACK with the returned MAV_RESULT. */
-static uint8_t run_command(app_t *app, uint16_t command, const float p[7])
+/* Who sent a message: the host identity the commander rule compares. */
+typedef struct {
+    uint8_t system, component;
+} sender_t;
+
+static sender_t sender_of(const mavlink_message_t *msg)
+{
+    return (sender_t){msg->sysid, msg->compid};
+}
+
+/* Whether `from` may drive now; if not, say who does (the host tool shows this text). */
+static bool commander_admits(app_t *app, sender_t from, const char *what)
+{
+    link_t *link = &app->link;
+    bool active = controller_outputs_active(&app->controller);
+    if (commander_allows(&link->commander, active, from.system, from.component)) {
+        return true;
+    }
+    events_post(EVENT_WARNING, "%s denied: driven by host %u/%u", what,
+                (unsigned)link->commander.system, (unsigned)link->commander.component);
+    return false;
+}
+
+/* Execute one command; the caller sends the ACK with the returned MAV_RESULT. confirmation > 0
+ * marks a retry of the same command (the host's ACK was lost). */
+static uint8_t run_command(app_t *app, uint16_t command, const float p[7], sender_t from,
+                           uint8_t confirmation)
 {
     controller_t *c = &app->controller;
     uint64_t now = app->now_us;
     bool info_only = command == MAV_CMD_REQUEST_MESSAGE || command == MAV_CMD_SET_MESSAGE_INTERVAL;
+    if (command == MAV_CMD_TDCR_ESTOP) {
+        app_estop(app);   /* from anyone, in every state */
+        return MAV_RESULT_ACCEPTED;
+    }
+    if (!info_only && !commander_admits(app, from, "command")) {
+        return MAV_RESULT_DENIED;
+    }
     if (c->state == CTRL_ESTOP && !info_only && command != MAV_CMD_TDCR_CLEAR_FAULTS &&
-        command != MAV_CMD_TDCR_ESTOP && command != MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) {
+        command != MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) {
         return MAV_RESULT_TEMPORARILY_REJECTED;
     }
     switch (command) {
-    case MAV_CMD_TDCR_ESTOP:
-        app_estop(app);
-        return MAV_RESULT_ACCEPTED;
     case MAV_CMD_COMPONENT_ARM_DISARM:
         if (p[0] == 1.0f) {
-            return result_of(controller_arm(c, now), "arm");
+            app_refresh_configuration(app);   /* a PARAM_SET just before counts */
+            controller_result_t r = controller_arm(c, now);
+            if (r == CTRL_OK) {
+                /* Arming, re-arming by the commander, or claiming a released controller. */
+                commander_take(&app->link.commander, from.system, from.component);
+            }
+            return result_of(r, "arm");
         }
         if (p[0] == 0.0f) {
             return result_of(controller_disarm(c), "disarm");
         }
         return MAV_RESULT_DENIED;
+    case MAV_CMD_TDCR_RELEASE:
+        if (c->state != CTRL_ARMED) {
+            return MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        commander_release(&app->link.commander);
+        events_post(EVENT_INFO, "released: the next host to arm drives");
+        return MAV_RESULT_ACCEPTED;
     case MAV_CMD_TDCR_HOME: {
+        if (c->state == CTRL_HOMING && confirmation > 0) {
+            return MAV_RESULT_IN_PROGRESS;   /* the first try started it; its ACK was lost */
+        }
         /* Floats from the wire: range-check before any conversion to int. */
         bool all = p[0] == -1.0f;
         if (!(all || (p[0] >= 0.0f && p[0] <= 255.0f && p[0] == floorf(p[0]))) ||
@@ -473,7 +547,12 @@ static uint8_t run_command(app_t *app, uint16_t command, const float p[7])
         if (!all && segment < 0) {
             segment = MAX_SEGMENTS;   /* not one of ours: refused as an invalid argument */
         }
-        return result_of(controller_home(c, segment, (home_method_t)(int)p[1], now), "home");
+        app_refresh_configuration(app);
+        controller_result_t r = controller_home(c, segment, (home_method_t)(int)p[1], now);
+        if (r == CTRL_OK && c->state == CTRL_HOMING) {
+            commander_take(&app->link.commander, from.system, from.component);
+        }
+        return result_of(r, "home");
     }
     case MAV_CMD_TDCR_CLEAR_FAULTS: {
         if (!isfinite(p[0]) || p[0] < 0.0f || p[0] > 16777216.0f) {
@@ -490,6 +569,9 @@ static uint8_t run_command(app_t *app, uint16_t command, const float p[7])
         }
         if (controller_outputs_active(c)) {
             return MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        if (app->reboot_pending && confirmation > 0) {
+            return MAV_RESULT_IN_PROGRESS;
         }
         app_request_reboot(app);
         return MAV_RESULT_ACCEPTED;
@@ -512,6 +594,56 @@ static uint8_t run_command(app_t *app, uint16_t command, const float p[7])
     }
 }
 
+/* No such parameter: say so (PARAM_ERROR to the requester, and a STATUSTEXT for people). */
+static void answer_unknown_parameter(link_t *link, const mavlink_message_t *request,
+                                     const char *param_id, int16_t index)
+{
+    if (index >= 0) {
+        events_post(EVENT_WARNING, "no parameter at index %d", (int)index);
+    } else {
+        events_post(EVENT_WARNING, "no parameter %.16s", param_id);
+    }
+    send_pending_events(link);
+    char name[PARAM_NAME_LEN] = {0};
+    for (int i = 0; index < 0 && i < PARAM_NAME_LEN && param_id[i] != '\0'; i++) {
+        name[i] = param_id[i];
+    }
+    mavlink_message_t msg;
+    mavlink_msg_param_error_pack_chan(link->sysid, link->compid, MAVLINK_COMM_0, &msg,
+                                      request->sysid, request->compid, name, index,
+                                      MAV_PARAM_ERROR_DOES_NOT_EXIST);
+    queue_frame(link, &msg, true);
+}
+
+/* Why a write of def = value is refused, posted; false when it may be written. */
+static bool param_write_refused(app_t *app, sender_t from, param_id_t id, float value)
+{
+    const param_def_t *def = params_def(id);
+    bool active = controller_outputs_active(&app->controller);
+    if (!commander_admits(app, from, def->name)) {
+        return true;
+    }
+    if (!params_value_valid(id, value)) {
+        if (isfinite(value)) {
+            events_post(EVENT_WARNING, "%s: %g rejected (range %g..%g)", def->name,
+                        (double)value, (double)def->min, (double)def->max);
+        } else {
+            events_post(EVENT_WARNING, "%s: not a number, rejected", def->name);
+        }
+        return true;
+    }
+    if (active && (def->flags & PARAM_FLAG_DISARMED)) {
+        events_post(EVENT_WARNING, "%s: read-only while armed/homing", def->name);
+        return true;
+    }
+    char why[SETTINGS_WHY_LEN];
+    if (!settings_change_allowed(id, value, why)) {
+        events_post(EVENT_WARNING, "%s: needs %s", def->name, why);
+        return true;
+    }
+    return false;
+}
+
 static void handle_param_set(app_t *app, const mavlink_message_t *msg)
 {
     mavlink_param_set_t set;
@@ -521,28 +653,17 @@ static void handle_param_set(app_t *app, const mavlink_message_t *msg)
     }
     int id = params_find(set.param_id);
     if (id < 0) {
-        events_post(EVENT_WARNING, "no parameter %.16s", set.param_id);
+        answer_unknown_parameter(&app->link, msg, set.param_id, -1);
         return;
     }
     const param_def_t *def = params_def((param_id_t)id);
-    switch (params_set((param_id_t)id, set.param_value, controller_outputs_active(&app->controller))) {
-    case PARAM_SET_OK:
-        if (def->flags & PARAM_FLAG_REBOOT) {
-            events_post(EVENT_NOTICE, "%s: takes effect after save + reboot", def->name);
-        }
-        break;
-    case PARAM_SET_DENIED:
-        events_post(EVENT_WARNING, "%s: disarm first", def->name);
-        break;
-    default:
-        if (isfinite(set.param_value)) {
-            events_post(EVENT_WARNING, "%s: %g rejected (range %g..%g)", def->name,
-                        (double)set.param_value, (double)def->min, (double)def->max);
-        } else {
-            events_post(EVENT_WARNING, "%s: not a number, rejected", def->name);
-        }
-        break;
+    if (!param_write_refused(app, sender_of(msg), (param_id_t)id, set.param_value) &&
+        params_set((param_id_t)id, set.param_value, controller_outputs_active(&app->controller)) ==
+            PARAM_SET_OK &&
+        (def->flags & PARAM_FLAG_REBOOT)) {
+        events_post(EVENT_NOTICE, "%s: takes effect after save + reboot", def->name);
     }
+    send_pending_events(&app->link);
     send_param_value(&app->link, id);   /* always: the value now in force */
 }
 
@@ -555,7 +676,7 @@ static void handle_param_read(app_t *app, const mavlink_message_t *msg)
     }
     int id = req.param_index >= 0 ? req.param_index : params_find(req.param_id);
     if (id < 0 || id >= PARAM_COUNT) {
-        events_post(EVENT_WARNING, "no parameter %.16s", req.param_index >= 0 ? "at index" : req.param_id);
+        answer_unknown_parameter(&app->link, msg, req.param_id, req.param_index);
         return;
     }
     send_param_value(&app->link, id);
@@ -569,6 +690,21 @@ static void handle_setpoint(app_t *app, const mavlink_message_t *msg)
         return;
     }
     controller_t *c = &app->controller;
+    link_t *link = &app->link;
+    sender_t from = sender_of(msg);
+    if (!commander_allows(&link->commander, controller_outputs_active(c), from.system,
+                          from.component)) {
+        /* Another host's stream: dropped and counted, never a fault of the commander's motion. */
+        c->setpoints_rejected++;
+        if (app->now_us - link->foreign_setpoint_notice_us >= FOREIGN_SETPOINT_NOTICE_US ||
+            link->foreign_setpoint_notice_us == 0) {
+            link->foreign_setpoint_notice_us = app->now_us;
+            events_post(EVENT_WARNING, "setpoints of %u/%u denied: driven by %u/%u",
+                        (unsigned)from.system, (unsigned)from.component,
+                        (unsigned)link->commander.system, (unsigned)link->commander.component);
+        }
+        return;
+    }
     int segment = (int)sp.segment - (int)c->settings.segment_base;
     float length_mm[3], velocity_mm_s[3];
     for (int k = 0; k < 3; k++) {
@@ -576,15 +712,20 @@ static void handle_setpoint(app_t *app, const mavlink_message_t *msg)
         velocity_mm_s[k] = sp.velocity[k] * 1000.0f;
     }
     bool has_velocity = (sp.flags & TDCR_SETPOINT_FLAGS_VELOCITY_VALID) != 0;
-    controller_setpoint(c, segment, sp.seq, sp.time_usec, length_mm,
-                        has_velocity ? velocity_mm_s : NULL,
-                        (sp.flags & TDCR_SETPOINT_FLAGS_CLEAR_QUEUE) != 0, app->now_us);
+    controller_result_t r = controller_setpoint(c, segment, sp.seq, sp.time_usec, length_mm,
+                                                has_velocity ? velocity_mm_s : NULL,
+                                                (sp.flags & TDCR_SETPOINT_FLAGS_CLEAR_QUEUE) != 0,
+                                                app->now_us);
+    if (r == CTRL_OK && !link->commander.held) {
+        commander_take(&link->commander, from.system, from.component);   /* claimed by streaming */
+    }
 }
 
 static void handle_command(app_t *app, const mavlink_message_t *msg)
 {
     float p[7];
     uint16_t command;
+    uint8_t confirmation = 0;
     if (msg->msgid == MAVLINK_MSG_ID_COMMAND_LONG) {
         mavlink_command_long_t cmd;
         mavlink_msg_command_long_decode(msg, &cmd);
@@ -594,6 +735,7 @@ static void handle_command(app_t *app, const mavlink_message_t *msg)
         float q[7] = {cmd.param1, cmd.param2, cmd.param3, cmd.param4, cmd.param5, cmd.param6, cmd.param7};
         memcpy(p, q, sizeof p);
         command = cmd.command;
+        confirmation = cmd.confirmation;
     } else {
         mavlink_command_int_t cmd;
         mavlink_msg_command_int_decode(msg, &cmd);
@@ -604,7 +746,8 @@ static void handle_command(app_t *app, const mavlink_message_t *msg)
         memcpy(p, q, sizeof p);
         command = cmd.command;
     }
-    uint8_t result = run_command(app, command, p);
+    uint8_t result = run_command(app, command, p, sender_of(msg), confirmation);
+    send_pending_events(&app->link);   /* the reason before the refusal it explains */
     send_ack(&app->link, msg, command, result);
 }
 
@@ -653,14 +796,17 @@ void link_receive(app_t *app, const uint8_t *bytes, uint32_t len, uint64_t now_u
 {
     link_t *link = &app->link;
     for (uint32_t i = 0; i < len; i++) {
-        mavlink_status_t status;
-        uint8_t r = mavlink_frame_char_buffer(&link->rx_work, &link->rx_status, bytes[i],
-                                              &link->rx_frame, &status);
-        if (r == MAVLINK_FRAMING_OK) {
-            link->frames_received++;
+        tdcr_rx_push(&link->rx, bytes[i]);   /* never full: drained after every byte */
+        while (tdcr_rx_next(&link->rx, &link->rx_frame)) {
             dispatch(app, &link->rx_frame, now_us);
-        } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE) {
-            link->frames_dropped_rx++;
+        }
+    }
+    /* The end of what arrived: a frame cut short that still waits for its claimed length must
+     * not hold back a complete frame (an e-stop) received after it. */
+    while (tdcr_rx_pause(&link->rx, &link->rx_frame)) {
+        dispatch(app, &link->rx_frame, now_us);
+        while (tdcr_rx_next(&link->rx, &link->rx_frame)) {
+            dispatch(app, &link->rx_frame, now_us);
         }
     }
 }

@@ -9,15 +9,21 @@
 /* One serial link, channel 0; only the link's own buffers, so the fuzzer can reset it. */
 #define MAVLINK_COMM_NUM_BUFFERS 1
 #include "tdcr/mavlink.h"
+/* The resynchronizing receiver (hand-written, beside the dialect; relative to this file so every
+ * build that compiles the core finds it without another include path). */
+#include "../../protocol/c/tdcr_rx.h"
+
+#include "core/commander.h"
 
 #define LINK_TX_BUFFER 2048          /* bytes waiting for the serial port                    */
 #define LINK_TX_RESERVE 600          /* kept free for replies: telemetry never fills it       */
 
 typedef struct {
     uint8_t sysid, compid;
-    mavlink_message_t rx_work;       /* frame being assembled                                  */
-    mavlink_status_t rx_status;
+    tdcr_rx_t rx;                    /* parser: resynchronizes after any bad or cut frame       */
     mavlink_message_t rx_frame;      /* last complete frame                                    */
+    commander_t commander;           /* the host that drives this controller, if any           */
+    uint64_t foreign_setpoint_notice_us; /* last STATUSTEXT about another host's setpoints     */
     uint8_t tx[LINK_TX_BUFFER];      /* ring of serialized frames                              */
     uint16_t tx_head, tx_len;
     uint64_t next_heartbeat_us;
@@ -27,7 +33,7 @@ typedef struct {
     int32_t param_stream_next;       /* next index of a PARAM_REQUEST_LIST stream, -1 idle     */
     uint8_t segment_info_pending;    /* bit per local segment                                  */
     bool autopilot_version_pending;
-    uint32_t frames_received, frames_dropped_rx, frames_dropped_tx;
+    uint32_t frames_dropped_tx;      /* telemetry frames that found no room                     */
 } link_t;
 
 struct app;

@@ -17,7 +17,7 @@ typedef enum {
 enum {
     PARAM_FLAG_REBOOT = 1u << 0,   /* read at boot only: takes effect after save + reboot     */
     PARAM_FLAG_IDENTITY = 1u << 1, /* which controller this is: kept by "reset config" (2)    */
-    PARAM_FLAG_DISARMED = 1u << 2, /* may only change while the outputs are off               */
+    PARAM_FLAG_DISARMED = 1u << 2, /* read-only while the outputs are active (ARMED, HOMING)  */
 };
 
 /* Identity parameters read this when the controller has not been assigned yet. */
@@ -34,57 +34,69 @@ enum {
  */
 #define PARAMS_PER_ACTUATOR 4
 #define PARAMS_PER_SEGMENT 6
-#define PARAM_ACTUATOR(n)                                                   \
-    X(ACT##n##_CABLE0, PARAM_FLOAT, 0, 145.0f, -2000.0f, 2000.0f)           \
-    X(ACT##n##_REV, PARAM_INT32, PARAM_FLAG_DISARMED, 0, 0, 1)              \
-    X(ACT##n##_ENC_REV, PARAM_INT32, PARAM_FLAG_DISARMED, 0, 0, 1)          \
-    X(ACT##n##_HOME, PARAM_FLOAT, 0, 220.0f, -2000.0f, 2000.0f)
-#define PARAM_SEGMENT(n)                                                    \
-    X(SEG##n##_LENGTH, PARAM_FLOAT, 0, 220.0f, 1.0f, 5000.0f)               \
-    X(SEG##n##_RADIUS, PARAM_FLOAT, 0, 35.0f, 0.1f, 1000.0f)                \
-    X(SEG##n##_ANG1, PARAM_FLOAT, 0, 90.0f, -360.0f, 360.0f)                \
-    X(SEG##n##_ANG2, PARAM_FLOAT, 0, 210.0f, -360.0f, 360.0f)               \
-    X(SEG##n##_ANG3, PARAM_FLOAT, 0, 330.0f, -360.0f, 360.0f)               \
-    X(SEG##n##_SECTIONS, PARAM_INT32, 0, 7, 0, 100)
+#define PARAM_ACTUATOR(n)                                                               \
+    X(ACT##n##_CABLE0, PARAM_FLOAT, PFLAG_D, 145.0f, -2000.0f, 2000.0f)                 \
+    X(ACT##n##_REV, PARAM_INT32, PFLAG_D, 0, 0, 1)                                      \
+    X(ACT##n##_ENC_REV, PARAM_INT32, PFLAG_D, 0, 0, 1)                                  \
+    X(ACT##n##_HOME, PARAM_FLOAT, PFLAG_D, 220.0f, -2000.0f, 2000.0f)
+#define PARAM_SEGMENT(n)                                                                \
+    X(SEG##n##_LENGTH, PARAM_FLOAT, PFLAG_D, 220.0f, 1.0f, 5000.0f)                     \
+    X(SEG##n##_RADIUS, PARAM_FLOAT, PFLAG_D, 35.0f, 0.1f, 1000.0f)                      \
+    X(SEG##n##_ANG1, PARAM_FLOAT, PFLAG_D, 90.0f, -360.0f, 360.0f)                      \
+    X(SEG##n##_ANG2, PARAM_FLOAT, PFLAG_D, 210.0f, -360.0f, 360.0f)                     \
+    X(SEG##n##_ANG3, PARAM_FLOAT, PFLAG_D, 330.0f, -360.0f, 360.0f)                     \
+    X(SEG##n##_SECTIONS, PARAM_INT32, PFLAG_D, 7, 0, 100)
 
-#define PARAM_TABLE                                                                  \
-    X(SYSID, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 1, 1, 255)        \
-    X(CTRL_INDEX, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 255, 0, 255) \
-    X(SEG_INDEX, PARAM_INT32, PARAM_FLAG_DISARMED | PARAM_FLAG_IDENTITY, 255, 0, 255) \
-    X(CAN_NODE_ID, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 0, 0, 125) \
-    X(LINK_PORT, PARAM_INT32, PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY, 0, 0, 1)     \
-    X(ACT_COUNT, PARAM_INT32, PARAM_FLAG_REBOOT, 3, 3, 6)                            \
-    X(LOOP_RATE_HZ, PARAM_INT32, PARAM_FLAG_REBOOT, 1000, 100, 2000)                 \
-    X(LOOP_OVR_US, PARAM_INT32, 0, 0, 0, 1000000)                                    \
-    X(WDG_TIMEOUT_MS, PARAM_INT32, 0, 200, 20, 10000)                                \
-    X(WDG_HOLD_MS, PARAM_INT32, 0, 500, 0, 60000)                                    \
-    X(ARM_IDLE_MS, PARAM_INT32, 0, 30000, 0, 600000)                                 \
-    X(ENC_CPM, PARAM_FLOAT, PARAM_FLAG_DISARMED, 20.0f, 0.1f, 100000.0f)             \
-    X(ENC_VEL_WIN_MS, PARAM_INT32, 0, 100, 5, 2000)                                  \
-    X(ENC_STILL_MS, PARAM_INT32, 0, 250, 10, 10000)                                  \
-    X(STROKE_MIN, PARAM_FLOAT, PARAM_FLAG_DISARMED, 0.0f, -1000.0f, 1000.0f)         \
-    X(STROKE_MAX, PARAM_FLOAT, PARAM_FLAG_DISARMED, 150.0f, -1000.0f, 1000.0f)       \
-    X(SPEED_MAX, PARAM_FLOAT, 0, 5.7f, 0.01f, 1000.0f)                               \
-    X(SP_TOL_MM, PARAM_FLOAT, 0, 0.5f, 0.0f, 50.0f)                                  \
-    X(SP_SPEED_TOL, PARAM_FLOAT, 0, 1.5f, 1.0f, 100.0f)                              \
-    X(SP_LEAD_MAX_MS, PARAM_INT32, 0, 2000, 10, 60000)                               \
-    X(SP_LATE_MAX_MS, PARAM_INT32, 0, 500, 0, 60000)                                 \
-    X(STALL_DUTY, PARAM_FLOAT, 0, 0.3f, 0.01f, 1.0f)                                 \
-    X(STALL_MS, PARAM_INT32, 0, 500, 20, 60000)                                      \
-    X(JUMP_MM, PARAM_FLOAT, 0, 2.0f, 0.01f, 1000.0f)                                 \
-    X(HOME_DUTY, PARAM_FLOAT, 0, 0.5f, 0.05f, 1.0f)                                  \
-    X(HOME_TIMEOUT_S, PARAM_FLOAT, 0, 60.0f, 1.0f, 600.0f)                           \
-    X(PID_KP, PARAM_FLOAT, 0, 0.5f, 0.0f, 100.0f)                                    \
-    X(PID_KI, PARAM_FLOAT, 0, 0.2f, 0.0f, 100.0f)                                    \
-    X(PID_KD, PARAM_FLOAT, 0, 0.0f, 0.0f, 100.0f)                                    \
-    X(PID_D_HZ, PARAM_FLOAT, 0, 20.0f, 0.0f, 500.0f)                                 \
-    X(PID_KFF, PARAM_FLOAT, 0, 0.175f, 0.0f, 100.0f)                                 \
-    X(PID_OUT_MAX, PARAM_FLOAT, 0, 1.0f, 0.0f, 1.0f)                                 \
-    X(PID_SLEW, PARAM_FLOAT, 0, 50.0f, 0.01f, 100000.0f)                             \
-    X(PID_FRICTION, PARAM_FLOAT, 0, 0.05f, 0.0f, 1.0f)                               \
-    X(PID_TOL_MM, PARAM_FLOAT, 0, 0.05f, 0.0f, 10.0f)                                \
-    PARAM_ACTUATOR(1) PARAM_ACTUATOR(2) PARAM_ACTUATOR(3)                            \
-    PARAM_ACTUATOR(4) PARAM_ACTUATOR(5) PARAM_ACTUATOR(6)                            \
+/* PFLAG_D: read-only while the outputs are active (ARMED or HOMING): identity, the
+ * cable-to-position mapping, directions, limits, geometry and the supervision thresholds, so
+ * nothing a move depends on changes under it. PID gains, telemetry and host-timing parameters
+ * stay writable while armed. PFLAG_RID: identity read at boot, also read-only while armed. */
+#define PFLAG_D PARAM_FLAG_DISARMED
+#define PFLAG_RID (PARAM_FLAG_REBOOT | PARAM_FLAG_IDENTITY | PARAM_FLAG_DISARMED)
+
+#define PARAM_TABLE                                                                     \
+    X(SYSID, PARAM_INT32, PFLAG_RID, 1, 1, 255)                                         \
+    X(CTRL_INDEX, PARAM_INT32, PFLAG_RID, 255, 0, 255)                                  \
+    X(SEG_INDEX, PARAM_INT32, PARAM_FLAG_DISARMED | PARAM_FLAG_IDENTITY, 255, 0, 255)   \
+    X(CAN_NODE_ID, PARAM_INT32, PFLAG_RID, 0, 0, 125)                                   \
+    X(LINK_PORT, PARAM_INT32, PFLAG_RID, 0, 0, 1)                                       \
+    X(ACT_COUNT, PARAM_INT32, PARAM_FLAG_REBOOT | PFLAG_D, 3, 3, 6)                     \
+    X(LOOP_RATE_HZ, PARAM_INT32, PARAM_FLAG_REBOOT | PFLAG_D, 1000, 100, 2000)          \
+    X(LOOP_OVR_US, PARAM_INT32, 0, 0, 0, 1000000)                                       \
+    X(WDG_TIMEOUT_MS, PARAM_INT32, 0, 200, 20, 10000)                                   \
+    X(WDG_HOLD_MS, PARAM_INT32, 0, 500, 0, 60000)                                       \
+    X(ARM_IDLE_MS, PARAM_INT32, 0, 30000, 0, 600000)                                    \
+    X(ENC_CPM, PARAM_FLOAT, PFLAG_D, 20.0f, 0.1f, 100000.0f)                            \
+    X(ENC_VEL_WIN_MS, PARAM_INT32, 0, 100, 5, 2000)                                     \
+    X(ENC_STILL_MS, PARAM_INT32, 0, 250, 10, 10000)                                     \
+    X(STROKE_MIN, PARAM_FLOAT, PFLAG_D, 0.0f, -1000.0f, 1000.0f)                        \
+    X(STROKE_MAX, PARAM_FLOAT, PFLAG_D, 150.0f, -1000.0f, 1000.0f)                      \
+    X(SPEED_RATED, PARAM_FLOAT, PFLAG_D, 5.7f, 0.01f, 1000.0f)                          \
+    X(SPEED_MAX, PARAM_FLOAT, PFLAG_D, 5.7f, 0.01f, 1000.0f)                            \
+    X(SP_TOL_MM, PARAM_FLOAT, PFLAG_D, 0.5f, 0.0f, 50.0f)                               \
+    X(SP_SPEED_TOL, PARAM_FLOAT, PFLAG_D, 1.5f, 1.0f, 100.0f)                           \
+    X(SP_LEAD_MAX_MS, PARAM_INT32, 0, 2000, 10, 60000)                                  \
+    X(SP_LATE_MAX_MS, PARAM_INT32, 0, 500, 0, 60000)                                    \
+    X(STALL_DUTY, PARAM_FLOAT, PFLAG_D, 0.3f, 0.01f, 1.0f)                              \
+    X(STALL_MS, PARAM_INT32, PFLAG_D, 500, 20, 60000)                                   \
+    X(JUMP_MM, PARAM_FLOAT, PFLAG_D, 2.0f, 0.01f, 1000.0f)                              \
+    X(FOLLOW_ERR_MM, PARAM_FLOAT, PFLAG_D, 2.0f, 0.1f, 1000.0f)                         \
+    X(FOLLOW_ERR_MS, PARAM_INT32, PFLAG_D, 100, 1, 60000)                               \
+    X(ENC_DIR_DUTY, PARAM_FLOAT, PFLAG_D, 0.3f, 0.01f, 1.0f)                            \
+    X(ENC_DIR_MS, PARAM_INT32, PFLAG_D, 150, 10, 60000)                                 \
+    X(HOME_DUTY, PARAM_FLOAT, PFLAG_D, 0.5f, 0.05f, 1.0f)                               \
+    X(HOME_TIMEOUT_S, PARAM_FLOAT, PFLAG_D, 60.0f, 1.0f, 600.0f)                        \
+    X(PID_KP, PARAM_FLOAT, 0, 0.5f, 0.0f, 100.0f)                                       \
+    X(PID_KI, PARAM_FLOAT, 0, 0.2f, 0.0f, 100.0f)                                       \
+    X(PID_KD, PARAM_FLOAT, 0, 0.0f, 0.0f, 100.0f)                                       \
+    X(PID_D_HZ, PARAM_FLOAT, 0, 20.0f, 0.0f, 500.0f)                                    \
+    X(PID_KFF, PARAM_FLOAT, 0, 0.175f, 0.0f, 100.0f)                                    \
+    X(PID_OUT_MAX, PARAM_FLOAT, 0, 1.0f, 0.0f, 1.0f)                                    \
+    X(PID_SLEW, PARAM_FLOAT, 0, 50.0f, 0.01f, 100000.0f)                                \
+    X(PID_FRICTION, PARAM_FLOAT, 0, 0.05f, 0.0f, 1.0f)                                  \
+    X(PID_TOL_MM, PARAM_FLOAT, 0, 0.05f, 0.0f, 10.0f)                                   \
+    PARAM_ACTUATOR(1) PARAM_ACTUATOR(2) PARAM_ACTUATOR(3)                               \
+    PARAM_ACTUATOR(4) PARAM_ACTUATOR(5) PARAM_ACTUATOR(6)                               \
     PARAM_SEGMENT(1) PARAM_SEGMENT(2)
 
 typedef enum {
@@ -110,7 +122,7 @@ typedef enum {
     PARAM_SET_UNKNOWN,             /* no such parameter                                       */
     PARAM_SET_OUT_OF_RANGE,        /* NaN/inf, outside min..max, not an integer for int types,
                                       or a value the parameter's rule forbids (ACT_COUNT 4)   */
-    PARAM_SET_DENIED,              /* PARAM_FLAG_DISARMED while armed                          */
+    PARAM_SET_DENIED,              /* PARAM_FLAG_DISARMED while armed or homing                */
 } param_set_result_t;
 
 /* Load every default (keep_identity: leave PARAM_FLAG_IDENTITY values as they are). */

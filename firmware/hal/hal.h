@@ -53,6 +53,23 @@ bool hal_flash_erase(uint32_t page);
 /* Program len bytes at offset (4-byte aligned offset and len) into an erased page; false on failure. */
 bool hal_flash_program(uint32_t page, uint32_t offset, const void *src, uint32_t len);
 
+/* The hardware e-stop input, sampled once per control tick: true while it is asserted. A board
+ * without one wired returns false by its configuration (never by reading a floating pin); its
+ * documentation says which. */
+bool hal_estop_input(void);
+
+/* The actuator drivers' enable line: the core turns it on only while ARMED or HOMING (after
+ * the duties are written), off before anything else; a board without one ignores it. */
+void hal_driver_enable(bool on);
+
+/* What the link lost below the core's parser, counted since boot. */
+typedef struct {
+    uint32_t rx_overruns;    /* received bytes lost: serial overrun/framing, receive buffer full */
+    uint32_t can_errors;     /* CAN frames lost: reassembly drops, FIFO overruns, bus-off events */
+} hal_link_counters_t;
+
+void hal_link_counters(hal_link_counters_t *out);
+
 /* Feed the independent hardware watchdog; the core calls it once per control tick. */
 void hal_watchdog_kick(void);
 

@@ -9,11 +9,20 @@
  * byte and parses the kept bytes again, so the next frame start inside them is found. The host
  * (tdcr.protocol.FrameReader) does the same. Memory: one frame buffer, no allocation.
  *
+ * A frame cut short whose claimed length reaches beyond everything received so far would still
+ * hold back the good frames after it until enough bytes came to fail its CRC; when the sender
+ * then falls silent (the last frame was an e-stop), that could be forever. So when the input
+ * pauses, tdcr_rx_pause() looks inside the incomplete frame: a complete frame with a valid CRC
+ * there means the outer one was cut short (senders never nest frames), and that frame is
+ * returned. Each candidate start is checked once, when its last byte has arrived.
+ *
  * Use (include the generated "tdcr/mavlink.h" with your MAVLink configuration first):
  *     tdcr_rx_t rx; tdcr_rx_init(&rx);
  *     on every received byte c:
  *         tdcr_rx_push(&rx, c);
  *         while (tdcr_rx_next(&rx, &msg)) handle(&msg);
+ *     when no more bytes are waiting (the end of a read):
+ *         while (tdcr_rx_pause(&rx, &msg)) { handle(&msg); while (tdcr_rx_next(&rx, &msg)) handle(&msg); }
  * Drain with tdcr_rx_next() after every push: one byte can complete more than one frame.
  */
 
@@ -30,10 +39,15 @@ typedef struct {
     uint8_t buf[TDCR_RX_BUF_LEN]; /* buf[0] is the current frame's start byte while parsing */
     uint16_t len;                 /* bytes held */
     uint16_t fed;                 /* bytes of buf already given to the parser */
+    uint16_t checked;             /* candidates inside the pending frame ending here or before
+                                     were already tried by tdcr_rx_pause() */
+    bool start_reused;            /* buf[0] is the last byte of the previous good frame: not
+                                     counted as a bad frame when it starts none */
     mavlink_message_t work;       /* the parser's frame under construction */
     mavlink_status_t status;      /* the parser's state (own, not a MAVLink channel) */
     uint32_t frames_ok;           /* good frames returned */
-    uint32_t frames_bad;          /* frame candidates rejected (CRC, CRC_EXTRA, header) */
+    uint32_t frames_bad;          /* frame candidates rejected (CRC, CRC_EXTRA, header, cut short) */
+    uint32_t crc_errors;          /* of those, rejected for the CRC (or CRC_EXTRA, signature) */
     uint32_t overruns;            /* bytes lost because tdcr_rx_next() was not called */
 } tdcr_rx_t;
 
@@ -60,6 +74,20 @@ static inline void tdcr_rx_consume_(tdcr_rx_t *rx, uint16_t n)
     memmove(rx->buf, rx->buf + n, (size_t)(rx->len - n));
     rx->len = (uint16_t)(rx->len - n);
     rx->fed = (uint16_t)(rx->fed - n);
+    rx->checked = (uint16_t)(rx->checked > n ? (uint16_t)(rx->checked - n) : 0u);
+}
+
+/* The frame starting at buf[0] is bad: retry from the byte after its start. */
+static inline void tdcr_rx_reject_(tdcr_rx_t *rx, bool crc)
+{
+    if (!rx->start_reused) {
+        rx->frames_bad++;
+        rx->crc_errors += crc ? 1u : 0u;
+    }
+    rx->start_reused = false;
+    rx->status.parse_state = MAVLINK_PARSE_STATE_IDLE;
+    rx->fed = 1;
+    tdcr_rx_consume_(rx, 1);
 }
 
 /* Parse held bytes; true with *out set when a good frame completed (call again until false). */
@@ -68,24 +96,81 @@ static inline bool tdcr_rx_next(tdcr_rx_t *rx, mavlink_message_t *out)
     while (rx->fed < rx->len) {
         const bool idle = rx->status.parse_state <= MAVLINK_PARSE_STATE_IDLE;
         const uint8_t c = rx->buf[rx->fed++];
+        if (idle && c != MAVLINK_STX) {
+            /* Not a MAVLink 2 start (MAVLink 1 frames are not taken: the dialect needs 2, and
+             * each accepted start is another chance for noise to pass a 16-bit CRC). */
+            tdcr_rx_consume_(rx, rx->fed);
+            continue;
+        }
         const uint8_t r = mavlink_frame_char_buffer(&rx->work, &rx->status, c, NULL, NULL);
         const bool now_idle = rx->status.parse_state <= MAVLINK_PARSE_STATE_IDLE;
         if (r == MAVLINK_FRAMING_OK) {
             memcpy(out, &rx->work, sizeof *out);
-            tdcr_rx_consume_(rx, rx->fed);
+            /* A frame cut by its last byte is completed by the next frame's start byte whenever
+             * its CRC's high byte happens to be 0xFD (1 in 256): so a good frame ending in a
+             * start byte leaves that byte to be tried as the next frame's start as well. */
+            const bool reuse = c == MAVLINK_STX;
+            tdcr_rx_consume_(rx, reuse ? (uint16_t)(rx->fed - 1u) : rx->fed);
+            rx->fed = 0;
+            rx->start_reused = reuse;
             rx->frames_ok++;
             return true;
         }
-        if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE || (!idle && now_idle)) {
-            /* The frame starting at buf[0] is bad: retry from the byte after its start. */
-            rx->frames_bad++;
-            rx->status.parse_state = MAVLINK_PARSE_STATE_IDLE;
-            rx->fed = 1;
-            tdcr_rx_consume_(rx, 1);
+        if (!now_idle && rx->fed == 3u && (rx->buf[2] & MAVLINK_IFLAG_SIGNED)) {
+            /* Signing is not supported: a signed frame's 13-byte signature would go unchecked,
+             * so a signed frame cut short would swallow the start of the next one. */
+            tdcr_rx_reject_(rx, false);
+        } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE ||
+                   (!idle && now_idle)) {
+            tdcr_rx_reject_(rx, r != MAVLINK_FRAMING_INCOMPLETE);
         } else if (idle && now_idle) {
             tdcr_rx_consume_(rx, rx->fed); /* a byte outside any frame */
         }
     }
+    return false;
+}
+
+/* Where the frame starting at buf[s] ends (one past its last byte) by its header, or 0 when its
+ * header has not arrived or buf[s] starts none. */
+static inline uint16_t tdcr_rx_frame_end_(const tdcr_rx_t *rx, uint16_t s)
+{
+    if (rx->buf[s] == MAVLINK_STX && s + 2u < rx->len && !(rx->buf[s + 2u] & MAVLINK_IFLAG_SIGNED)) {
+        return (uint16_t)(s + MAVLINK_NUM_NON_PAYLOAD_BYTES + rx->buf[s + 1u]);
+    }
+    return 0u;
+}
+
+/* The input paused with every byte parsed: if the frame in progress holds a complete frame with
+ * a valid CRC, the outer frame was cut short. Drop it up to the end of the inner one and return
+ * that (true, *out set); then drain with tdcr_rx_next() and call again. *out is scratch space
+ * otherwise. */
+static inline bool tdcr_rx_pause(tdcr_rx_t *rx, mavlink_message_t *out)
+{
+    if (rx->fed < rx->len || rx->status.parse_state <= MAVLINK_PARSE_STATE_IDLE) {
+        return false;
+    }
+    for (uint16_t s = 1; s < rx->len; s++) {
+        const uint16_t end = tdcr_rx_frame_end_(rx, s);
+        if (end == 0u || end > rx->len || end <= rx->checked) {
+            continue; /* incomplete yet, or tried at an earlier pause */
+        }
+        mavlink_status_t st;
+        memset(&st, 0, sizeof st);
+        st.parse_state = MAVLINK_PARSE_STATE_IDLE;
+        for (uint16_t k = s; k < end; k++) {
+            if (mavlink_frame_char_buffer(out, &st, rx->buf[k], NULL, NULL) == MAVLINK_FRAMING_OK) {
+                rx->frames_bad += rx->start_reused ? 0u : 1u; /* the outer frame, cut short */
+                rx->status.parse_state = MAVLINK_PARSE_STATE_IDLE;
+                tdcr_rx_consume_(rx, (uint16_t)(k + 1u));
+                rx->fed = 0;
+                rx->checked = 0;
+                rx->start_reused = false;
+                rx->frames_ok++;
+                return true;
+            }
+        }
+    }
+    rx->checked = rx->len;
     return false;
 }
 

@@ -21,6 +21,9 @@ static struct {
     uint32_t kicks, reboots;
     uint8_t uid[HAL_UNIQUE_ID_BYTES];
     hal_reset_cause_t reset_cause;
+    bool estop_input;
+    bool driver_enabled;
+    hal_link_counters_t link_counters;
 } fake;
 
 void fake_reset(void)
@@ -186,3 +189,15 @@ void hal_watchdog_kick(void) { fake.kicks++; }
 void hal_reboot(void) { fake.reboots++; }
 void hal_unique_id(uint8_t out[HAL_UNIQUE_ID_BYTES]) { memcpy(out, fake.uid, HAL_UNIQUE_ID_BYTES); }
 hal_reset_cause_t hal_reset_cause(void) { return fake.reset_cause; }
+
+void fake_set_estop_input(bool asserted) { fake.estop_input = asserted; }
+bool fake_driver_enabled(void) { return fake.driver_enabled; }
+void fake_set_link_counters(uint32_t rx_overruns, uint32_t can_errors)
+{
+    fake.link_counters.rx_overruns = rx_overruns;
+    fake.link_counters.can_errors = can_errors;
+}
+
+bool hal_estop_input(void) { return fake.estop_input; }
+void hal_driver_enable(bool on) { fake.driver_enabled = on; }
+void hal_link_counters(hal_link_counters_t *out) { *out = fake.link_counters; }

@@ -47,6 +47,11 @@ uint8_t *fake_flash_page(uint32_t page);              /* direct access, e.g. to 
 uint32_t fake_watchdog_kicks(void);
 uint32_t fake_reboots(void);
 
+/* The hardware e-stop input, the driver-enable line the core last set, the link's losses. */
+void fake_set_estop_input(bool asserted);
+bool fake_driver_enabled(void);
+void fake_set_link_counters(uint32_t rx_overruns, uint32_t can_errors);
+
 void fake_set_unique_id(const uint8_t id[HAL_UNIQUE_ID_BYTES]);
 void fake_set_reset_cause(hal_reset_cause_t cause);
 

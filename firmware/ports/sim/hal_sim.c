@@ -46,6 +46,9 @@ static struct {
     sim_can_client_t can_client;
     can_driver_t can_driver;
     can_serial_t can;
+    uint32_t rx_dropped;       /* bytes lost because the receive ring was full              */
+    bool driver_enabled;       /* the firmware's driver-enable line (docs/firmware.md)       */
+    int16_t duty[HAL_MAX_CHANNELS]; /* as commanded; the plant sees it only while enabled      */
 } board;
 
 static int64_t wall_ns(void)
@@ -227,7 +230,8 @@ bool sim_board_service_link(uint8_t *can_node)
         for (ssize_t i = 0; i < n; i++) {
             size_t next = (board.rx_head + 1) % RX_BUFFER_SIZE;
             if (next == board.rx_tail) {
-                break;  /* ring full: drop the rest, as a UART overrun would */
+                board.rx_dropped += (uint32_t)(n - i);  /* ring full: as a UART overrun would */
+                break;
             }
             board.rx[board.rx_head] = datagram[i];
             board.rx_head = next;
@@ -263,7 +267,10 @@ uint32_t hal_micros(void)
 
 void hal_pwm_set(uint8_t channel, int16_t duty)
 {
-    plant_set_duty(&board.plant, channel, duty);
+    if (channel < HAL_MAX_CHANNELS) {
+        board.duty[channel] = duty;
+        plant_set_duty(&board.plant, channel, board.driver_enabled ? duty : 0);
+    }
 }
 
 uint16_t hal_encoder_count(uint8_t channel)
@@ -341,6 +348,26 @@ bool hal_flash_program(uint32_t page, uint32_t offset, const void *src, uint32_t
         board.flash[page][offset + i] &= bytes[i];
     }
     return flash_save();
+}
+
+bool hal_estop_input(void)
+{
+    return false;  /* the sim has no e-stop button: `tdcr estop` is its e-stop */
+}
+
+void hal_driver_enable(bool on)
+{
+    /* A disabled H-bridge does not drive whatever its PWM input says. */
+    board.driver_enabled = on;
+    for (uint8_t ch = 0; ch < HAL_MAX_CHANNELS; ch++) {
+        plant_set_duty(&board.plant, ch, on ? board.duty[ch] : 0);
+    }
+}
+
+void hal_link_counters(hal_link_counters_t *out)
+{
+    out->rx_overruns = board.rx_dropped;
+    out->can_errors = board.can_started ? can_serial_frames_lost(&board.can) : 0u;
 }
 
 void hal_watchdog_kick(void)

@@ -8,6 +8,7 @@
 #include "ports/stm32f4/flash.h"
 #include "ports/stm32f4/gpio.h"
 #include "ports/stm32f4/reset.h"
+#include "ports/stm32f4/safety_io.h"
 #include "ports/stm32f4/systick.h"
 #include "ports/stm32f4/watchdog.h"
 
@@ -17,6 +18,7 @@ void hal_init(void)
     const clock_tree_t *clocks = clock_init();
     systick_init(clocks->sysclk_hz);
     gpio_clocks_enable();
+    safety_io_init();         /* drivers disabled first */
     actuators_init(clocks);   /* outputs at 0 before anything else can command them */
     /* The link (USART or CAN) starts after the parameters are loaded: link_port_start(). */
     param_flash_init();

@@ -59,6 +59,25 @@
 #define BOARD_WAKE_TIMER_HANDLER TIM7_IRQHandler
 #endif
 
+/* Safety lines (docs/hardware.md). The e-stop input is active low with the internal pull-up:
+ * on the Nucleo it is PC13, the blue USER button B1 (which has its own pull-up and pulls the
+ * pin low when pressed), so the board stops by its button out of the box and an external
+ * normally-open e-stop button to GND goes in parallel on CN7 pin 23. QEMU's GPIO is a stub that
+ * reads 0, which would read as "pressed": its configuration says no e-stop is wired. A board
+ * built without one sets -DBOARD_ESTOP_WIRED=0. The drivers' enable output (high = enabled) is
+ * PB10 (D6), low in reset through the board's pull-down (a 10 kOhm to GND, as on the PWM lines). */
+#ifndef BOARD_ESTOP_WIRED
+#if defined(TDCR_BOARD_QEMU)
+#define BOARD_ESTOP_WIRED 0
+#else
+#define BOARD_ESTOP_WIRED 1
+#endif
+#endif
+#define BOARD_ESTOP_PORT GPIOC
+#define BOARD_ESTOP_PIN 13
+#define BOARD_DRIVER_ENABLE_PORT GPIOB
+#define BOARD_DRIVER_ENABLE_PIN 10
+
 /* Interrupt priorities (0 = most urgent, 15 = least; 4 bits implemented). Serial receive must
  * preempt the tick so a byte is never lost while the SysTick handler runs. */
 #define IRQ_PRIORITY_SERIAL 4

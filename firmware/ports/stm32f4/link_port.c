@@ -127,3 +127,14 @@ size_t hal_serial_write(const uint8_t *buf, size_t len)
     default: return 0;
     }
 }
+
+void hal_link_counters(hal_link_counters_t *out)
+{
+    out->rx_overruns = serial_rx_dropped();   /* 0 while the USART is not in use */
+    out->can_errors = 0u;
+    if (state == LINK_ON_CAN) {
+        const bxcan_stats_t *bus = bxcan_stats();
+        out->can_errors = can_serial_frames_lost(&buffers.can) + bus->rx_overruns +
+                          bus->rx_ring_full + bus->bus_off_events;
+    }
+}

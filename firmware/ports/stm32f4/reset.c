@@ -3,6 +3,7 @@
 
 #include "ports/stm32f4/board.h"
 #include "ports/stm32f4/motor.h"
+#include "ports/stm32f4/safety_io.h"
 #include "ports/stm32f4/watchdog_logic.h"
 
 static hal_reset_cause_t captured = HAL_RESET_UNKNOWN;
@@ -38,6 +39,7 @@ hal_reset_cause_t reset_cause(void)
 void reset_now(hal_reset_cause_t cause)
 {
     __asm volatile("cpsid i" ::: "memory");
+    safety_io_drivers_off();
     motor_all_off();
 #if BOARD_WATCHDOG_EMULATED
     reset_record.cause = (uint32_t)cause;

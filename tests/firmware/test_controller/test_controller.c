@@ -1,5 +1,6 @@
 /* Unity suite for core/controller: state machine, watchdog, setpoint rejection, stall, jump,
- * e-stop and homing, against a small lead-screw plant. */
+ * following error, encoder direction, arming refusals, e-stop (command and input) and homing,
+ * against a small lead-screw plant. */
 #include <math.h>
 #include <string.h>
 #include <unity.h>
@@ -48,16 +49,31 @@ static void step(int ticks)
     }
 }
 
-static void boot(int actuators)
+/* Parameters changed after boot: what the app does when the parameter generation moves. */
+static void reconfigure(void)
+{
+    settings_from_params(&settings, configs, false);
+    controller_configure(&ctl, &settings, configs);
+}
+
+static void boot_with(int actuators, int reversed_encoder)
 {
     params_reset_defaults(false);
     params_set(P_ACT_COUNT, (float)actuators, false);
     params_set(P_SEG_INDEX, 0, false);
+    if (reversed_encoder >= 0) {
+        params_set(param_act(reversed_encoder, P_ACT1_ENC_REV), 1, false);
+    }
     settings_from_params(&settings, configs, false);
     uint16_t raw[MAX_ACTUATORS];
     raw_counts(raw);
     controller_init(&ctl, &settings, configs, raw, now);
     step(1);
+}
+
+static void boot(int actuators)
+{
+    boot_with(actuators, -1);
 }
 
 static bool any_output(void)
@@ -282,9 +298,31 @@ static void test_unknown_segment_is_rejected(void)
                           controller_setpoint(&ctl, 1, 1, now + 100000, len, NULL, false, now));
 }
 
-static void test_jammed_actuator_is_a_stall_fault_that_stops_everything(void)
+static void test_jammed_actuator_is_a_direction_fault_that_stops_everything(void)
 {
     armed_at_75(3);
+    blocked[1] = true;
+    for (int k = 1; k <= 100; k++) {
+        send(0, now + 100000, 75.0f, 75.0f + 0.1f * (float)(k < 40 ? k : 40), 75.0f);
+        step(20);
+        if (ctl.state != CTRL_ARMED) {
+            break;
+        }
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    /* Driven and not moving at all: ENC_DIR_MS (150 ms) sees it before STALL_MS (500 ms). */
+    TEST_ASSERT_BITS_HIGH(FAULT_ENCODER_DIRECTION, controller_fault_flags(&ctl));
+    TEST_ASSERT_FALSE(any_output());
+}
+
+static void test_jammed_actuator_is_a_stall_fault_that_stops_everything(void)
+{
+    boot(3);
+    params_set(P_ENC_DIR_MS, 60000, false);       /* the stall check on its own */
+    params_set(P_FOLLOW_ERR_MM, 1000.0f, false);
+    reconfigure();
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
     blocked[1] = true;
     for (int k = 1; k <= 100; k++) {
         send(0, now + 100000, 75.0f, 75.0f + 0.1f * (float)(k < 40 ? k : 40), 75.0f);
@@ -315,6 +353,175 @@ static void test_encoder_jump_faults_and_unhomes(void)
     controller_clear_faults(&ctl, 0);
     TEST_ASSERT_BITS_HIGH(FAULT_NOT_HOMED, controller_fault_flags(&ctl));   /* a condition */
     TEST_ASSERT_EQUAL_INT(CTRL_DENIED_NOT_HOMED, controller_arm(&ctl, now));
+}
+
+/* Positions commanded to actuator i (stroke mm) over the run, and how far the true plant went
+ * beyond them in the commanded direction (the issue's "travel past where it was commanded"). */
+static double commanded_max[MAX_ACTUATORS];
+
+static void track_overshoot(double *overshoot, int i)
+{
+    if (ctl.target_mm[i] > commanded_max[i]) {
+        commanded_max[i] = ctl.target_mm[i];
+    }
+    double past = plant_mm[i] - commanded_max[i];
+    if (past > *overshoot) {
+        *overshoot = past;
+    }
+}
+
+static void test_wrong_encoder_direction_faults_before_the_plant_passes_the_command(void)
+{
+    boot_with(3, 1);                                /* ACT2_ENC_REV = 1, its encoder is not */
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+    commanded_max[1] = 75.0;
+    double overshoot = 0.0;
+    int moving_since = -1, ms = 0;
+    for (int k = 1; k <= 100 && ctl.state == CTRL_ARMED; k++) {
+        send(0, now + 100000, 75.0f, 75.0f + 0.1f * (float)k, 75.0f);   /* 5 mm/s out */
+        for (int t = 0; t < 20 && ctl.state == CTRL_ARMED; t++, ms++) {
+            step(1);
+            track_overshoot(&overshoot, 1);
+            if (moving_since < 0 && fabs(plant_mm[1] - 75.0) > 0.05) {
+                moving_since = ms;
+            }
+        }
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    TEST_ASSERT_TRUE((controller_fault_flags(&ctl) &
+                      (FAULT_ENCODER_DIRECTION | FAULT_FOLLOWING_ERROR)) != 0);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_TRUE(moving_since >= 0);
+    TEST_ASSERT_LESS_OR_EQUAL_INT(300, ms - moving_since);   /* within 0.3 s of motion */
+    TEST_ASSERT_TRUE(overshoot <= 2.0);
+    double at_fault = plant_mm[1];
+    step(500);
+    TEST_ASSERT_FLOAT_WITHIN(1e-9, at_fault, plant_mm[1]);      /* and it stays there */
+}
+
+static void test_wrong_encoder_direction_faults_while_homing_seeks_the_end_stop(void)
+{
+    boot_with(3, 0);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_END_STOP, now));
+    int ms = 0;
+    while (ctl.state == CTRL_HOMING && ms < 5000) {
+        step(1);
+        ms++;
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    TEST_ASSERT_BITS_HIGH(FAULT_ENCODER_DIRECTION | FAULT_NOT_HOMED, controller_fault_flags(&ctl));
+    TEST_ASSERT_LESS_OR_EQUAL_INT(300, ms);
+    TEST_ASSERT_TRUE(plant_mm[0] > 75.0 - 2.0);   /* the seek moved it toward the stop, a little */
+    TEST_ASSERT_FALSE(any_output());
+}
+
+static void test_wrong_encoder_direction_faults_while_homing_returns_from_the_end_stop(void)
+{
+    for (int i = 0; i < 3; i++) {
+        plant_mm[i] = -1.0;                       /* already at the end stop: the seek stalls */
+    }
+    boot_with(3, 0);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_END_STOP, now));
+    double overshoot = 0.0;
+    commanded_max[0] = -1.0;
+    int returning_since = -1;
+    for (int ms = 0; ms < 20000 && ctl.state == CTRL_HOMING; ms++) {
+        step(1);
+        if (ctl.homing_phase == HOMING_RETURN) {
+            if (returning_since < 0) {
+                returning_since = ms;
+            }
+            /* The return commands the speed-limited reference, in plant coordinates. */
+            double commanded = -1.0 + ctl.actuators[0].reference_mm;
+            if (commanded > commanded_max[0]) {
+                commanded_max[0] = commanded;
+            }
+            if (plant_mm[0] - commanded_max[0] > overshoot) {
+                overshoot = plant_mm[0] - commanded_max[0];
+            }
+        }
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    TEST_ASSERT_TRUE((controller_fault_flags(&ctl) &
+                      (FAULT_ENCODER_DIRECTION | FAULT_FOLLOWING_ERROR)) != 0);
+    TEST_ASSERT_TRUE(returning_since >= 0);
+    TEST_ASSERT_TRUE(overshoot <= 2.0);
+    TEST_ASSERT_FALSE(any_output());
+}
+
+static bool event_contains(const char *needle)
+{
+    event_t e;
+    bool found = false;
+    while (events_pop(&e)) {
+        found = found || strstr(e.text, needle) != NULL;
+    }
+    return found;
+}
+
+static void test_arming_outside_the_soft_limits_is_refused_and_nothing_moves(void)
+{
+    boot(3);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));   /* at 75 */
+    /* Limits changed while disarmed (home moved with them, so the set stays consistent). */
+    params_set(P_STROKE_MIN, 80.0f, false);
+    for (int i = 0; i < 3; i++) {
+        params_set(param_act(i, P_ACT1_HOME), 245.0f, false);   /* stroke 100 */
+    }
+    reconfigure();
+    TEST_ASSERT_TRUE(settings.config_valid);
+    events_reset();
+    TEST_ASSERT_EQUAL_INT(CTRL_DENIED_LIMITS, controller_arm(&ctl, now));
+    TEST_ASSERT_TRUE(event_contains("ACT1 at 75.0 mm, limits 80.0..150.0"));
+    step(1000);
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl.state);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_FLOAT_WITHIN(1e-9, 75.0, plant_mm[0]);
+    /* Just inside the in-position band beyond a limit is still fine: holding there is still. */
+    params_set(P_STROKE_MIN, 75.04f, false);
+    reconfigure();
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+}
+
+static void test_arming_and_homing_with_parameters_made_invalid_after_boot_are_refused(void)
+{
+    boot(3);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));
+    params_set(P_STROKE_MIN, 200.0f, false);     /* above STROKE_MAX: only the link refuses it */
+    reconfigure();
+    TEST_ASSERT_BITS_HIGH(FAULT_CONFIG_INVALID, controller_fault_flags(&ctl));
+    TEST_ASSERT_EQUAL_INT(CTRL_DENIED_CONFIG, controller_arm(&ctl, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_DENIED_CONFIG, controller_home(&ctl, -1, HOME_END_STOP, now));
+    step(500);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_FLOAT_WITHIN(1e-9, 75.0, plant_mm[0]);
+    params_set(P_STROKE_MIN, 0.0f, false);
+    reconfigure();
+    TEST_ASSERT_EQUAL_INT(0, controller_fault_flags(&ctl) & FAULT_CONFIG_INVALID);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+}
+
+static void test_estop_input_latches_in_the_same_tick_and_holds_until_released(void)
+{
+    armed_at_75(3);
+    for (int k = 1; k <= 10; k++) {
+        send(0, now + 100000, 75.0f + 0.1f * (float)k, 75.0f, 75.0f);
+        step(20);
+    }
+    TEST_ASSERT_TRUE(any_output());
+    controller_estop_input(&ctl, true, now);     /* what the app does before the tick */
+    TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, ctl.state);
+    TEST_ASSERT_FALSE(any_output());
+    step(1);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_BITS_HIGH(FAULT_ESTOP, controller_fault_flags(&ctl));
+    controller_estop_input(&ctl, true, now);
+    TEST_ASSERT_FALSE(controller_clear_faults(&ctl, 0));   /* still pressed */
+    TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, ctl.state);
+    controller_estop_input(&ctl, false, now);
+    TEST_ASSERT_TRUE(controller_clear_faults(&ctl, 0));
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl.state);
 }
 
 static void test_estop_stops_at_once_and_needs_clearing(void)
@@ -426,7 +633,14 @@ int main(void)
     RUN_TEST(test_setpoint_times_too_far_ahead_or_behind_are_rejected);
     RUN_TEST(test_implied_speed_above_the_limit_is_rejected);
     RUN_TEST(test_unknown_segment_is_rejected);
+    RUN_TEST(test_jammed_actuator_is_a_direction_fault_that_stops_everything);
     RUN_TEST(test_jammed_actuator_is_a_stall_fault_that_stops_everything);
+    RUN_TEST(test_wrong_encoder_direction_faults_before_the_plant_passes_the_command);
+    RUN_TEST(test_wrong_encoder_direction_faults_while_homing_seeks_the_end_stop);
+    RUN_TEST(test_wrong_encoder_direction_faults_while_homing_returns_from_the_end_stop);
+    RUN_TEST(test_arming_outside_the_soft_limits_is_refused_and_nothing_moves);
+    RUN_TEST(test_arming_and_homing_with_parameters_made_invalid_after_boot_are_refused);
+    RUN_TEST(test_estop_input_latches_in_the_same_tick_and_holds_until_released);
     RUN_TEST(test_encoder_jump_faults_and_unhomes);
     RUN_TEST(test_estop_stops_at_once_and_needs_clearing);
     RUN_TEST(test_end_stop_homing_finds_zero_and_returns_home);

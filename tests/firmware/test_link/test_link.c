@@ -18,10 +18,19 @@ static int received_count;
 static mavlink_status_t host_status;
 static mavlink_message_t host_work;
 
+/* A lead screw behind channel 0 (5.7 mm/s at full duty, 20 counts/mm) when a test moves it:
+ * an encoder that never follows a drive is an ENCODER_DIRECTION fault. */
+static bool encoder_follows;
+static double follow_counts;
+
 /* Advance the fake clock in 1 ms steps, polling, and collect what the controller sent. */
 static void run_ms(int ms)
 {
     for (int i = 0; i < ms; i++) {
+        if (encoder_follows) {
+            follow_counts += (double)fake_pwm(0) / HAL_PWM_MAX * 5.7 * 20.0 * 0.001;
+            fake_encoder_set(0, (uint16_t)(int32_t)floor(follow_counts));
+        }
         fake_time_advance_us(1000);
         app_poll();
         uint8_t buf[512];
@@ -424,6 +433,8 @@ static void send_setpoint(float length_m, uint64_t at, uint8_t flags)
 
 static void test_setpoints_over_the_link_move_and_nan_stops(void)
 {
+    encoder_follows = true;
+    follow_counts = 0.0;
     set_param("SEG_INDEX", 0);
     set_param("CTRL_INDEX", 0);
     command(MAV_CMD_PREFLIGHT_STORAGE, PARAM_WRITE_PERSISTENT, 0);
@@ -438,12 +449,13 @@ static void test_setpoints_over_the_link_move_and_nan_stops(void)
     }
     TEST_ASSERT_EQUAL_INT(CTRL_ARMED, app_instance()->controller.state);
     TEST_ASSERT_FLOAT_WITHIN(0.3f, 76.5f, app_instance()->controller.target_mm[0]);
-    TEST_ASSERT_TRUE(fake_pwm(0) > 0);   /* driving outward: encoder does not follow here */
+    TEST_ASSERT_TRUE(fake_pwm(0) > 0);   /* still driving outward, toward the last point */
     send_setpoint(NAN, app_instance()->now_us + 100000, 0);
     run_ms(2);
     TEST_ASSERT_EQUAL_INT(CTRL_FAULT, app_instance()->controller.state);
     TEST_ASSERT_EQUAL_INT(0, fake_pwm(0));
     TEST_ASSERT_TRUE(statustext_contains("rejected"));
+    encoder_follows = false;
 }
 
 static void test_slow_serial_port_still_delivers_whole_frames(void)

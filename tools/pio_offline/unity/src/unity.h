@@ -73,7 +73,12 @@ extern jmp_buf UnityAbortFrame;
 #define TEST_IGNORE() UnityIgnore(NULL, __LINE__)
 #define TEST_MESSAGE(m) ((void)(m))
 
-#define TEST_ASSERT_MESSAGE(c, m) do { if (!(c)) UnityFail((m) ? (m) : "Expression Evaluated To FALSE", __LINE__); } while (0)
+/* A function, not `(m) ? (m) : ...`: a char array as the message would be a -Waddress error. */
+static inline const char *UnityMessageOr(const char *message, const char *fallback)
+{
+    return message != NULL ? message : fallback;
+}
+#define TEST_ASSERT_MESSAGE(c, m) do { if (!(c)) UnityFail(UnityMessageOr((m), "Expression Evaluated To FALSE"), __LINE__); } while (0)
 #define TEST_ASSERT(c) TEST_ASSERT_MESSAGE((c), "Expression Evaluated To FALSE")
 #define TEST_ASSERT_TRUE_MESSAGE(c, m) TEST_ASSERT_MESSAGE((c), (m))
 #define TEST_ASSERT_TRUE(c) do { if (!(c)) UnityFail("Expected TRUE Was FALSE", __LINE__); } while (0)
