@@ -40,10 +40,12 @@ class DialectMismatchError(LinkError):
 class CommandError(LinkError):
     """A COMMAND_LONG was refused or never acknowledged; `command` and `result` say which and why."""
 
-    def __init__(self, message: str, command: int = 0, result: int | None = None):
+    def __init__(self, message: str, command: int = 0, result: int | None = None,
+                 reasons: tuple[str, ...] = ()):
         super().__init__(message)
         self.command = command
         self.result = result  # MAV_RESULT, None when no COMMAND_ACK arrived
+        self.reasons = reasons  # the controller's STATUSTEXTs that came with a refusal
 
 
 class ParamError(LinkError):

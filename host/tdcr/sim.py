@@ -41,6 +41,7 @@ class SimController:
     log: str
     bus: str = "udp"  # "udp": its own UDP port; "can": on the simulated bus at `port`
     node: int = 0     # CAN node id, 0 while unassigned (CAN_NODE_ID)
+    plant_log: str = ""  # the plant's true positions (read_plant_log), "" when not logged
 
     @property
     def uid(self) -> bytes:
@@ -83,6 +84,90 @@ class SimState:
     def connections(self) -> list[str]:
         """Connection strings of the controllers that can be reached (on CAN: those with a node id)."""
         return [c.connection for c in self.controllers if c.connection]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantLog:
+    """What a sim controller's plant really did (`tdcr-sim --plant-log`), for judging tests on
+    the truth rather than on what the firmware reports.
+
+    time_us is the controller's clock (the one TDCR_CABLE_STATE.time_usec and the setpoints use);
+    output_mm[k, i] the true output position of actuator channel i (mm from its retracted hard
+    stop: what moves the cable), duty[k, i] the duty the plant was driven with (0 while the
+    firmware holds the drivers disabled).
+    """
+
+    time_us: "numpy.ndarray"
+    output_mm: "numpy.ndarray"
+    duty: "numpy.ndarray"
+
+    def between(self, start_us: float, end_us: float = float("inf")) -> "PlantLog":
+        """The samples with start_us <= time_us <= end_us."""
+        keep = (self.time_us >= start_us) & (self.time_us <= end_us)
+        return PlantLog(self.time_us[keep], self.output_mm[keep], self.duty[keep])
+
+    def at(self, time_us: float) -> "numpy.ndarray":
+        """Output positions (mm) of the last sample at or before time_us."""
+        import numpy as np
+        k = int(np.searchsorted(self.time_us, time_us, side="right")) - 1
+        if k < 0:
+            raise SimError(f"the plant log starts at {self.time_us[0] if len(self.time_us) else '-'} us, "
+                           f"after {time_us:.0f} us")
+        return self.output_mm[k]
+
+    def max_change(self, since_us: float | None = None) -> "numpy.ndarray":
+        """Per channel, the largest |position - position at since_us| from then on (mm): how far
+        anything moved; since_us None = from the first sample."""
+        import numpy as np
+        part = self.between(self.time_us[0] if since_us is None else since_us)
+        if len(part.time_us) == 0:
+            return np.zeros(self.output_mm.shape[1])
+        start = self.at(part.time_us[0] if since_us is None else since_us)
+        return np.max(np.abs(part.output_mm - start), axis=0)
+
+    def first_driven_us(self, channel: int, since_us: float = 0.0) -> float | None:
+        """Controller time of the first sample from since_us on with a non-zero duty on channel."""
+        part = self.between(since_us)
+        driven = part.duty[:, channel] != 0
+        return float(part.time_us[driven.argmax()]) if driven.any() else None
+
+    def last_driven_us(self, since_us: float = 0.0) -> float | None:
+        """Controller time of the last sample from since_us on with any non-zero duty."""
+        part = self.between(since_us)
+        driven = (part.duty != 0).any(axis=1)
+        return float(part.time_us[len(driven) - 1 - driven[::-1].argmax()]) if driven.any() else None
+
+
+def read_plant_log(path: str | os.PathLike) -> PlantLog:
+    """Parse a plant log (a partial last line, from a sim still writing, is left out)."""
+    import numpy as np
+    text = pathlib.Path(path).read_text()
+    lines = [line for line in text.splitlines(keepends=True) if line and not line.startswith("#")]
+    if not lines or not lines[0].startswith("time_us"):
+        raise SimError(f"{path} is not a plant log (no time_us header)")
+    channels = lines[0].count("out")
+    rows = [line for line in lines[1:] if line.endswith("\n")]
+    data = np.loadtxt(rows, delimiter=",", ndmin=2) if rows else np.zeros((0, 1 + 2 * channels))
+    return PlantLog(data[:, 0], data[:, 1:1 + channels], data[:, 1 + channels:1 + 2 * channels])
+
+
+def plant_log(controller: SimController, covering_us: float | None = None,
+              timeout_s: float = 5.0) -> PlantLog:
+    """The plant log of a controller started with plant_log=True; with covering_us, wait until it
+    reaches that controller time (the sim flushes every 20 ms of its time)."""
+    if not controller.plant_log:
+        raise SimError(f"sim controller {controller.index} was started without a plant log "
+                       f"(sim.start(..., plant_log=True) or `tdcr sim start --plant-log`)")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        log = read_plant_log(controller.plant_log)
+        if covering_us is None or (len(log.time_us) and log.time_us[-1] >= covering_us):
+            return log
+        if time.monotonic() > deadline:
+            last = log.time_us[-1] if len(log.time_us) else None
+            raise SimError(f"the plant log of sim controller {controller.index} ends at {last} us, "
+                           f"not {covering_us:.0f} us, after {timeout_s:g} s")
+        time.sleep(0.02)
 
 
 def sim_uid(index: int) -> bytes:
@@ -227,7 +312,8 @@ def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
 def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
           fresh: bool = False, first_port: int = FIRST_PORT, extra_args: tuple[str, ...] = (),
           timeout_s: float = 10.0, assign: bool = True, bus: str = "udp",
-          can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0) -> SimState:
+          can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0,
+          plant_log: bool = False) -> SimState:
     """Start one sim controller per controller of the robot and wait until each answers.
 
     bus="udp": each controller on its own UDP port. bus="can": a bus simulator (tdcr.can.busim,
@@ -240,6 +326,8 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
     assign=True then gives each controller the identity and geometry of the robot file, as
     `tdcr flash --env sim` would (a no-op when its flash already has them); assign=False leaves
     fresh boards unassigned, for rehearsing the flashing of real ones.
+    plant_log=True makes each controller write its plant's true positions (controllerN.plant.csv
+    in the state folder, SimController.plant_log; read them with plant_log()).
     """
     if not time_scale > 0:
         raise SimError(f"--time-scale must be > 0, got {time_scale}")
@@ -269,14 +357,16 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
         if fresh and flash.exists():
             flash.unlink()
         log = folder / f"controller{index}.log"
+        truth = folder / f"controller{index}.plant.csv" if plant_log else None
         link = ["--can", f"127.0.0.1:{port}:{sim_bus.channel}"] if sim_bus else ["--port", str(port)]
         args = [str(binary), "--index", str(index), "--actuators", str(actuators),
                 *link, "--time-scale", repr(time_scale), "--seed", str(seed + index),
-                "--flash", str(flash), *extra_args]
+                "--flash", str(flash), *(["--plant-log", str(truth)] if truth else []), *extra_args]
         with open(log, "wb") as log_file:
             proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True)
-        controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log), bus))
+        controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log), bus,
+                                         plant_log=str(truth) if truth else ""))
     state = SimState(robot_label, time_scale, tuple(controllers), sim_bus)
     _write_state(state)
     if sim_bus is not None:

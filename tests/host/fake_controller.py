@@ -193,7 +193,7 @@ class FakeController:
     def _status(self):
         return self._mav.tdcr_controller_status_encode(
             int(self.now() * 1e6), 0, self.faults, 50, self.accepted, self.rejected, 1000, 20,
-            self.state, 0)
+            self.state, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def _segment_info(self, seg: FakeSegment):
         lo = [seg.nominal - self.home_position] * 3
@@ -203,8 +203,8 @@ class FakeController:
             [math.radians(a) for a in seg.angles_deg], lo, hi, self.speed_max, seg.index,
             len(self.segments), 3 * len(self.segments), seg.sections, 2, self.board.encode())
 
-    def _ack(self, command: int, result: int):
-        self._send(self._mav.command_ack_encode(command, result, 0, 0, 255, 190))
+    def _ack(self, command: int, result: int, to: tuple[int, int] = (255, 190)):
+        self._send(self._mav.command_ack_encode(command, result, 0, 0, *to))
 
     # -- behaviour -------------------------------------------------------------------------------
     def _handle(self, msg) -> None:
@@ -222,7 +222,7 @@ class FakeController:
             if result is None:
                 result = self._command(msg)
             if msg.target_component == self.component or result != MAV_RESULT_UNSUPPORTED:
-                self._ack(msg.command, result)
+                self._ack(msg.command, result, (msg.get_srcSystem(), msg.get_srcComponent()))
             if msg.command == protocol.MAV_CMD_TDCR_HOME:
                 self._telemetry_paused_until = time.monotonic() + self.telemetry_pause_after_home
             if msg.command == MAV_CMD_REQUEST_MESSAGE and result == MAV_RESULT_ACCEPTED:
@@ -299,6 +299,8 @@ class FakeController:
                 if self.state == ARMED:
                     self.state = DISARMED
             return MAV_RESULT_ACCEPTED
+        if cmd == protocol.MAV_CMD_TDCR_RELEASE:
+            return MAV_RESULT_ACCEPTED if self.state == ARMED else MAV_RESULT_TEMPORARILY_REJECTED
         if cmd == protocol.MAV_CMD_TDCR_HOME:
             if self.state != DISARMED:
                 return MAV_RESULT_TEMPORARILY_REJECTED

@@ -3,6 +3,7 @@
 #include "hal/hal.h"
 #include "core/can_serial.h"
 #include "ports/sim/can_client.h"
+#include "ports/sim/plant_log.h"
 #include "ports/sim/sim.h"
 
 #include <arpa/inet.h>
@@ -111,6 +112,12 @@ bool sim_board_open(const sim_options_t *options, const plant_config_t *plant, u
                 strerror(errno));
         return false;
     }
+    if (options->plant_log != NULL &&
+        !plant_log_open(options->plant_log, options->actuators, options->plant_log_period_us)) {
+        fprintf(stderr, "tdcr-sim: cannot write the plant log %s: %s\n", options->plant_log,
+                strerror(errno));
+        return false;
+    }
     if (options->can_bus != NULL) {
         board.can_mode = true;
         board.sock = -1;
@@ -147,6 +154,12 @@ void sim_board_advance(uint32_t dt_us)
 {
     board.sim_time_us += dt_us;
     plant_step(&board.plant, dt_us * 1e-6);
+    plant_log_sample(&board.plant, board.sim_time_us);
+}
+
+void sim_board_close(void)
+{
+    plant_log_close();
 }
 
 static void remember_peer(const struct sockaddr_in *from, int64_t now)
@@ -378,6 +391,7 @@ void hal_watchdog_kick(void)
 void hal_reboot(void)
 {
     sim_board_service_link(NULL);  /* let the COMMAND_ACK out first */
+    sim_board_close();             /* the re-executed program starts a new plant log */
     if (board.can_mode) {
         sim_can_close(&board.can_client);
     } else {

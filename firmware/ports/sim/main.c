@@ -42,7 +42,10 @@ static void usage(FILE *out)
             "  --counts-per-mm C  encoder resolution of the plant (default 20)\n"
             "  --noise C          encoder count jitter, counts peak-to-peak (default 0)\n"
             "  --backlash MM      actuator backlash (default 0)\n"
-            "  --deadband F       static-friction deadband, fraction of full duty (default 0.08)\n");
+            "  --deadband F       static-friction deadband, fraction of full duty (default 0.08)\n"
+            "  --plant-log FILE   write the plant's true output positions and duties as CSV\n"
+            "                     (time_us on the controller's clock; ports/sim/plant_log.h)\n"
+            "  --plant-log-period US  one line per US of simulated time (default 1000)\n");
 }
 
 static bool parse_double(const char *text, const char *name, double min, double max, double *out)
@@ -68,10 +71,12 @@ int main(int argc, char **argv)
         {"counts-per-mm", required_argument, NULL, 'c'}, {"noise", required_argument, NULL, 'n'},
         {"backlash", required_argument, NULL, 'b'},  {"deadband", required_argument, NULL, 'd'},
         {"can", required_argument, NULL, 'C'},       {"help", no_argument, NULL, 'h'},
+        {"plant-log", required_argument, NULL, 'L'}, {"plant-log-period", required_argument, NULL, 'P'},
         {NULL, 0, NULL, 0},
     };
     sim_options_t sim = {.controller_index = 0, .udp_port = 0, .time_scale = 1.0, .flash_path = NULL,
-                         .can_bus = NULL};
+                         .can_bus = NULL, .plant_log = NULL, .plant_log_period_us = 1000};
+    double log_period = 1000;
     plant_config_t plant = plant_default_config();
     double index = 0, actuators = 3, port = 0, seed = 1;
     int opt;
@@ -89,6 +94,8 @@ int main(int argc, char **argv)
         case 'n': ok = parse_double(optarg, "--noise", 0, 100, &plant.noise_counts); break;
         case 'b': ok = parse_double(optarg, "--backlash", 0, 10, &plant.backlash_mm); break;
         case 'd': ok = parse_double(optarg, "--deadband", 0, 0.9, &plant.deadband); break;
+        case 'L': sim.plant_log = optarg; break;
+        case 'P': ok = parse_double(optarg, "--plant-log-period", 100, 1000000, &log_period); break;
         case 'h': usage(stdout); return 0;
         default: usage(stderr); return 2;
         }
@@ -105,6 +112,8 @@ int main(int argc, char **argv)
     }
     sim.controller_index = (unsigned)index;
     sim.udp_port = (uint16_t)port;
+    sim.actuators = (unsigned)actuators;
+    sim.plant_log_period_us = (uint32_t)log_period;
     if (!sim_board_open(&sim, &plant, (uint64_t)seed)) {
         return 1;
     }
@@ -135,6 +144,7 @@ int main(int argc, char **argv)
         }
         sim_board_pace();
     }
+    sim_board_close();
     return 0;
 }
 

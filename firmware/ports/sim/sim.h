@@ -16,6 +16,9 @@ typedef struct {
     double time_scale;           /* simulated seconds per wall second                   */
     const char *flash_path;      /* file holding the flash pages; NULL = RAM only       */
     const char *can_bus;         /* HOST:PORT:CHANNEL of a socketcand bus; NULL = UDP     */
+    const char *plant_log;       /* CSV of the plant's true positions (plant_log.h); NULL = none */
+    uint32_t plant_log_period_us;
+    unsigned actuators;          /* channels the plant log records                      */
 } sim_options_t;
 
 /* Open the flash file and the link (the UDP socket, or the CAN bus connection with --can);
@@ -37,6 +40,9 @@ bool sim_board_service_link(uint8_t *can_node);
 
 /* Sleep until wall time catches up with simulated time (at the time scale). */
 void sim_board_pace(void);
+
+/* Flush what must survive the process (the plant log): at exit and before a reboot. */
+void sim_board_close(void);
 
 /* The command line the process was started with, for hal_reboot's re-exec. */
 void sim_board_set_argv(char **argv);

@@ -229,11 +229,11 @@ def _refuse_unless_ready(link, arm: bool, what: str) -> None:
 
 
 def _start_streamer(args, link, model):
-    """Arm when asked (last thing before streaming: armed controllers without setpoints disarm after
-    their watchdog time), and the streamer."""
+    """Arm, or claim controllers armed already (`tdcr arm` released them), as the last thing before
+    streaming (armed controllers without setpoints disarm after their watchdog time), and the
+    streamer. Refused, naming it, when another host drives them."""
     from tdcr.motion import Streamer
-    if args.arm and any(kind == "not armed" for kind, _ in _blockers(link)):
-        link.arm()
+    link.arm()
     return Streamer(link, model.slices, rate_hz=args.rate, lead_time=args.lead)
 
 
@@ -365,7 +365,7 @@ def _run_stream(args, link, model, trajectory, target_tip, robot_name) -> int:
 # --- commands ------------------------------------------------------------------------------------
 
 def run_status(args) -> int:
-    from tdcr.link import state_name
+    from tdcr.link import health, state_name
     from tdcr.motion import KinematicModel
     robot = _robot(args)
     with _connect(args, sync_clocks=False) as link:
@@ -375,12 +375,15 @@ def run_status(args) -> int:
         report = {"robot": robot.name, "controllers": []}
         for controller in link.controllers:
             flags = link.fault_flags(controller)
+            status = link.telemetry.statuses.get(controller.component_id)
             entry = {
                 "name": controller.name, "component": controller.component_id,
                 "connection": controller.channel.connection, "board": controller.board,
                 "firmware": controller.segments[0].firmware_version_text if controller.segments else "",
                 "state": state_name(link.state(controller)), "faults": protocol.fault_names(flags),
-                "loop": _loop_health(link.telemetry.statuses.get(controller.component_id)),
+                "fault_help": health.fault_remedies(flags),
+                "loop": _loop_health(status), "losses": health.losses(status),
+                "commander": health.commander(status),
                 "segments": {},
             }
             for info in controller.segments:
@@ -411,6 +414,11 @@ def run_status(args) -> int:
             print(f"  loop: tick avg {loop['tick_avg_us']} us, max {loop['tick_max_us']} us of "
                   f"{loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
                   f"{loop['setpoints_rejected']} rejected; last reset {loop['reset_cause']}")
+        print(f"  {health.loss_line(entry['losses'])}")
+        if entry["commander"] is not None:
+            print(f"  driven by {entry['commander']['text']}")
+        for line in entry["fault_help"]:
+            print(f"  {line}")
         for segment, cable in entry["segments"].items():
             if cable is None:
                 print(f"  segment {segment}: no telemetry")
@@ -458,8 +466,10 @@ def run_simple(args) -> int:
                 if blocking:
                     raise MotionError("cannot arm: " + "; ".join(blocking))
                 link.arm()
+                link.release()  # the next command's host (`tdcr move`, another process) claims them
                 print("armed and holding: start a motion (`tdcr move`, `play`, `jog`) within ARM_IDLE_MS "
-                      "(30 s by default), else the controllers disarm by themselves")
+                      "(30 s by default), else the controllers disarm by themselves; the first host "
+                      "to stream drives them")
             elif args.action == "disarm":
                 link.disarm()
                 print("disarmed")

@@ -31,6 +31,9 @@ def register(subparsers) -> None:
                        help="--bus can: chance that a node misses a frame (fault injection)")
     start.add_argument("--noise", type=float, default=0.0, help="encoder count jitter, counts p-p")
     start.add_argument("--backlash", type=float, default=0.0, help="actuator backlash, mm")
+    start.add_argument("--plant-log", action="store_true",
+                       help="each controller writes its plant's true positions and duties to "
+                            "controllerN.plant.csv in the sim folder (tdcr.sim.read_plant_log)")
     start.set_defaults(func=run_start)
 
     stop = sub.add_parser("stop", help="stop every sim controller this checkout started")
@@ -45,14 +48,16 @@ def run_start(args: argparse.Namespace) -> int:
     extra = ("--noise", repr(args.noise), "--backlash", repr(args.backlash))
     state = sim.start(robot, args.robot or robot.name, time_scale=args.time_scale,
                       seed=args.seed, fresh=args.fresh, first_port=args.port, extra_args=extra,
-                      assign=not args.unassigned, bus=args.bus, can_drop_rate=args.can_drop_rate)
+                      assign=not args.unassigned, bus=args.bus, can_drop_rate=args.can_drop_rate,
+                      plant_log=args.plant_log)
     print(f"sim running for robot {state.robot} at time scale {state.time_scale:g}:")
     if state.bus is not None:
         print(f"  CAN bus simulator: {state.bus.connection} (log {state.bus.log})")
     for c in state.controllers:
         segs = ",".join(str(s) for s in c.segments)
         print(f"  controller {c.index}: {c.actuators} actuators, segments {segs}: "
-              f"{c.connection or f'unassigned on the CAN bus (uid {c.uid.hex()}): run `tdcr scan`'}")
+              f"{c.connection or f'unassigned on the CAN bus (uid {c.uid.hex()}): run `tdcr scan`'}"
+              + (f" (plant log {c.plant_log})" if c.plant_log else ""))
     return 0
 
 

@@ -95,11 +95,21 @@ class Channel:
     quick and must not block.
     """
 
-    def __init__(self, connection: str, source_system: int = protocol.HOST_SYSTEM_ID,
-                 source_component: int = protocol.HOST_COMPONENT_ID):
+    def __init__(self, connection: str, source_system: int | None = None,
+                 source_component: int | None = None):
+        """source_system/source_component default to this process's own host identity
+        (tdcr.link.host_identity: one component id per process, so controllers tell two `tdcr`
+        processes apart)."""
         from pymavlink import mavutil
 
+        if source_system is None or source_component is None:
+            from tdcr.link.host_identity import host_identity
+            system, component = host_identity()
+            source_system = system if source_system is None else source_system
+            source_component = component if source_component is None else source_component
         self.connection = connection
+        self.source_system = source_system
+        self.source_component = source_component
         protocol.use_with_mavutil()
         try:
             if connection.startswith(_CAN_PREFIX):

@@ -12,6 +12,7 @@ from typing import Sequence
 from tdcr import protocol
 from tdcr.errors import CommandError, LinkError, LinkLostError
 from tdcr.link.channel import Channel
+from tdcr.link import commander as commander_rule
 from tdcr.link.commands import CommandClient
 from tdcr.link.heartbeat import HeartbeatSender, send_gcs_heartbeat
 from tdcr.link.identity import (MAV_CMD_REQUEST_MESSAGE, SegmentInfo, check_dialect, controller_index,
@@ -222,32 +223,77 @@ class RobotLink:
                                 f"{timeout:g} s from {names}", lost=tuple(c.component_id for c in lost))
 
     # -- commands to every controller -------------------------------------------------------------
-    def command_all(self, command: int, params: Sequence[float] = (), timeout: float | None = None,
-                    controllers: Sequence[Controller] | None = None) -> None:
-        """Send to each controller; raises the first CommandError after trying all of them, so one
-        refusal does not leave the others unasked."""
+    def _send_each(self, command: int, params: Sequence[float], timeout: float | None,
+                   controllers: Sequence[Controller] | None, started_is_done: bool
+                   ) -> tuple[list[Controller], list[CommandError]]:
+        accepted: list[Controller] = []
         errors: list[CommandError] = []
         for controller in controllers or self.controllers:
             try:
-                controller.commands.send(command, params, timeout=timeout)
+                controller.commands.send(command, params, timeout=timeout,
+                                         started_is_done=started_is_done)
+                accepted.append(controller)
             except CommandError as exc:
-                errors.append(exc)
-        if errors:
-            if len(errors) > 1:
-                raise type(errors[0])("; ".join(str(e) for e in errors), command=command,
-                                      result=errors[0].result)
-            raise errors[0]
+                errors.append(commander_rule.explain(exc, controller.name))
+        return accepted, errors
+
+    @staticmethod
+    def _raise_first(errors: list[CommandError], command: int) -> None:
+        """The first error, carrying every controller's message when several refused."""
+        if not errors:
+            return
+        first = errors[0]
+        if len(errors) == 1:
+            raise first
+        message = "; ".join(str(e) for e in errors)
+        if isinstance(first, commander_rule.DrivenByAnotherHost):
+            raise commander_rule.DrivenByAnotherHost(message, first.system, first.component,
+                                                     command=command, result=first.result,
+                                                     reasons=first.reasons)
+        raise type(first)(message, command=command, result=first.result, reasons=first.reasons)
+
+    def command_all(self, command: int, params: Sequence[float] = (), timeout: float | None = None,
+                    controllers: Sequence[Controller] | None = None,
+                    started_is_done: bool = False) -> None:
+        """Send to each controller; raises the first CommandError after trying all of them, so one
+        refusal does not leave the others unasked. A refusal because another host drives a
+        controller is a DrivenByAnotherHost naming it."""
+        _, errors = self._send_each(command, params, timeout, controllers, started_is_done)
+        self._raise_first(errors, command)
 
     def arm(self) -> None:
+        """Arm every controller, or claim it: arming one that is armed already is accepted when this
+        host drives it or nobody does (it was released), and refused, naming the commander, when
+        another host drives it. When any refuses, the ones that accepted are disarmed again: no
+        controller stays armed for a motion that will not run."""
         self.started_motion = True  # before the command: an interrupt may land between two acks
-        self.command_all(MAV_CMD_COMPONENT_ARM_DISARM, [1])
+        accepted, errors = self._send_each(MAV_CMD_COMPONENT_ARM_DISARM, [1], None, None, False)
+        if errors:
+            for controller in accepted:
+                try:
+                    controller.commands.send(MAV_CMD_COMPONENT_ARM_DISARM, [0], timeout=0.3, retries=2)
+                except LinkError:
+                    pass  # its own watchdog disarms it; the refusal below is the news
+            self.started_motion = False
+            self._raise_first(errors, MAV_CMD_COMPONENT_ARM_DISARM)
+
+    def release(self) -> None:
+        """Stop being the controllers' commander, leaving them armed and holding for the next host
+        to claim (`tdcr arm` does this before it exits, so that `tdcr move` may drive)."""
+        self.command_all(protocol.MAV_CMD_TDCR_RELEASE)
+        self.started_motion = False  # another host may drive them now: ours to stop no more
+
+    def commander(self, controller: Controller) -> tuple[int, int] | None:
+        """The host driving the controller by its newest TDCR_CONTROLLER_STATUS, None if nobody."""
+        return commander_rule.commander_of(self.telemetry.statuses.get(controller.component_id))
 
     def disarm(self) -> None:
         self.command_all(MAV_CMD_COMPONENT_ARM_DISARM, [0])
 
     def home(self, method: int = 0) -> None:
         self.started_motion = True
-        self.command_all(protocol.MAV_CMD_TDCR_HOME, [-1, method])
+        # A retry answered IN_PROGRESS found the homing its first try started (whose ACK was lost).
+        self.command_all(protocol.MAV_CMD_TDCR_HOME, [-1, method], started_is_done=True)
 
     def estop(self) -> None:
         self.command_all(protocol.MAV_CMD_TDCR_ESTOP)

@@ -52,6 +52,15 @@ class ControllerStatus:
     loop_time_avg: int
     loop_period: int
     reset_cause: int
+    # Loss accounting since boot (docs/protocol.md): what the link lost on the way in and out.
+    rx_crc_errors: int = 0
+    rx_parser_drops: int = 0
+    rx_overruns: int = 0
+    can_errors: int = 0
+    events_dropped: int = 0
+    tx_dropped: int = 0
+    commander_system: int = 0  # the host driving the controller, 0/0 when none
+    commander_component: int = 0
 
 
 @dataclass(frozen=True)
@@ -135,7 +144,11 @@ class Telemetry:
                 fault_flags=msg.fault_flags, state=msg.state,
                 setpoints_accepted=msg.setpoints_accepted, setpoints_rejected=msg.setpoints_rejected,
                 loop_time_max=msg.loop_time_max, loop_time_avg=msg.loop_time_avg,
-                loop_period=msg.loop_period, reset_cause=msg.reset_cause)
+                loop_period=msg.loop_period, reset_cause=msg.reset_cause,
+                rx_crc_errors=msg.rx_crc_errors, rx_parser_drops=msg.rx_parser_drops,
+                rx_overruns=msg.rx_overruns, can_errors=msg.can_errors,
+                events_dropped=msg.events_dropped, tx_dropped=msg.tx_dropped,
+                commander_system=msg.commander_system, commander_component=msg.commander_component)
         if kind == "STATUSTEXT":
             text = msg.text
             if isinstance(text, bytes):
