@@ -50,30 +50,59 @@ static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
     return now_us - quiet_since >= act->config.stall_us;
 }
 
-/* Counts the wrong way that are still taken for jitter (an actuator pushing on its end stop
- * may rock by a count), not for a reversed encoder. */
+/* Counts the wrong way within one check window that are still taken for jitter (an actuator
+ * pushing on its end stop may rock by a count), not for a reversed encoder. */
 #define DIRECTION_JITTER_COUNTS 1
 
-/* Direction plausibility. A drive is a run of ticks at |duty| >= direction_duty with one
- * sign; from direction_us into it, the encoder's net count since it began must have moved that
- * way (or, where standing still is allowed, at least not the other way). */
+/* A drive: a run of ticks at |duty| >= threshold with one sign. Returns true when it began. */
+static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_t count,
+                        uint64_t now_us)
+{
+    int8_t direction = duty >= threshold ? 1 : (duty <= -threshold ? -1 : 0);
+    if (direction == d->direction) {
+        return false;
+    }
+    *d = (actuator_drive_t){.direction = direction, .since_us = now_us, .start_count = count,
+                            .window_count = count, .window_us = now_us};
+    return true;
+}
+
+/*
+ * Direction plausibility.
+ * - Wrong way: driven at direction_duty or more, the counts of each window of direction_us / 2
+ *   from the second one on must not go against the drive. The first window is left out: after
+ *   a reversal the actuator's inertia still carries it the old way for a motor time constant or
+ *   so (the sim's 50 ms lag), while a reversed encoder reads the wrong way all along, faster
+ *   and faster. So a reversed encoder is seen direction_us after the drive began.
+ * - Not at all (where standing still is not allowed): driven at stall_duty or more (the duty
+ *   that surely moves it) for twice direction_us with no net count its way since the drive
+ *   began. Unlike the stall check, counts rocking back and forth (a broken encoder channel) do
+ *   not pass for motion.
+ */
 static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
                                   bool still_allowed)
 {
     const actuator_config_t *cfg = &act->config;
-    int8_t direction = duty >= cfg->direction_duty ? 1 : (duty <= -cfg->direction_duty ? -1 : 0);
     int32_t count = act->encoder.count;
-    if (direction != act->drive_direction) {
-        act->drive_direction = direction;
-        act->drive_since_us = now_us;
-        act->drive_start_count = count;
-        return false;
+    bool implausible = false;
+    actuator_drive_t *d = &act->drive;
+    if (!track_drive(d, duty, cfg->direction_duty, count, now_us) && d->direction != 0) {
+        uint32_t window_us = cfg->direction_us / 2u;
+        if (now_us - d->window_us >= window_us) {
+            bool first = d->window_us == d->since_us;
+            int32_t progress = (count - d->window_count) * d->direction;
+            implausible = !first && progress < -DIRECTION_JITTER_COUNTS;
+            d->window_count = count;
+            d->window_us = now_us;
+        }
     }
-    if (direction == 0 || now_us - act->drive_since_us < cfg->direction_us) {
-        return false;
+    actuator_drive_t *hard = &act->hard_drive;
+    if (!track_drive(hard, duty, cfg->stall_duty, count, now_us) && hard->direction != 0 &&
+        !still_allowed && now_us - hard->since_us >= 2ull * cfg->direction_us &&
+        (count - hard->start_count) * hard->direction <= 0) {
+        implausible = true;
     }
-    int32_t progress = (count - act->drive_start_count) * direction;
-    return progress < -DIRECTION_JITTER_COUNTS || (progress <= 0 && !still_allowed);
+    return implausible;
 }
 
 /* Following error: beyond follow_error_mm continuously for follow_error_us. */
@@ -151,7 +180,8 @@ void actuator_stop(actuator_t *act)
     act->duty = 0.0f;
     act->driving = false;
     act->following_far = false;
-    act->drive_direction = 0;
+    act->drive.direction = 0;
+    act->hard_drive.direction = 0;
     pid_reset(&act->pid);
     act->reference_mm = encoder_position_mm(&act->encoder);
 }

@@ -28,10 +28,20 @@ typedef struct {
     float home_duty;            /* |duty| used to drive into the retracted end stop         */
     float follow_error_mm;      /* |reference - measured| beyond this ...                   */
     uint32_t follow_error_us;   /* ... for this long: FAULT_FOLLOWING_ERROR                 */
-    float direction_duty;       /* |duty| at or above this is a drive in one direction ...  */
-    uint32_t direction_us;      /* ... which must show encoder motion that way within this,
-                                   else FAULT_ENCODER_DIRECTION                             */
+    float direction_duty;       /* driven at |duty| >= this, the counts must not go the other
+                                   way over any half of direction_us after the first ...    */
+    uint32_t direction_us;      /* ... and at stall_duty not stand still for twice this, else
+                                   FAULT_ENCODER_DIRECTION                                  */
 } actuator_config_t;
+
+/* A run of control ticks driven one way (direction plausibility, actuator.c). */
+typedef struct {
+    int8_t direction;           /* +1 / -1 while driven at or above a duty, else 0          */
+    uint64_t since_us;          /* when the drive began, with the count then                */
+    int32_t start_count;
+    uint64_t window_us;         /* start of the current check window, with the count then   */
+    int32_t window_count;
+} actuator_drive_t;
 
 typedef struct {
     actuator_config_t config;
@@ -43,9 +53,8 @@ typedef struct {
     uint64_t driving_since_us;
     bool following_far;         /* the following error is beyond its limit ...              */
     uint64_t following_far_since_us; /* ... since this time                                 */
-    int8_t drive_direction;     /* +1 / -1 while driven at |duty| >= direction_duty, else 0 */
-    uint64_t drive_since_us;    /* start of that drive ...                                  */
-    int32_t drive_start_count;  /* ... and the encoder count then                           */
+    actuator_drive_t drive;     /* at direction_duty or more: must not count the wrong way  */
+    actuator_drive_t hard_drive; /* at stall_duty or more: must count its way at all        */
     fault_mask_t faults;        /* faults seen by this actuator since the controller took them */
 } actuator_t;
 

@@ -379,7 +379,7 @@ static uint8_t result_of(controller_result_t r, const char *what)
     case CTRL_DENIED_CONFIG: {
         char why[SETTINGS_WHY_LEN] = "parameters inconsistent";
         settings_consistent(why);
-        events_post(EVENT_WARNING, "%s refused: config needs %s", what, why);
+        events_post(EVENT_WARNING, "%s refused: needs %s", what, why);
         return MAV_RESULT_DENIED;
     }
     case CTRL_DENIED_LIMITS:

@@ -82,8 +82,8 @@ enum {
     X(JUMP_MM, PARAM_FLOAT, PFLAG_D, 2.0f, 0.01f, 1000.0f)                              \
     X(FOLLOW_ERR_MM, PARAM_FLOAT, PFLAG_D, 2.0f, 0.1f, 1000.0f)                         \
     X(FOLLOW_ERR_MS, PARAM_INT32, PFLAG_D, 100, 1, 60000)                               \
-    X(ENC_DIR_DUTY, PARAM_FLOAT, PFLAG_D, 0.3f, 0.01f, 1.0f)                            \
-    X(ENC_DIR_MS, PARAM_INT32, PFLAG_D, 150, 10, 60000)                                 \
+    X(ENC_DIR_DUTY, PARAM_FLOAT, PFLAG_D, 0.15f, 0.01f, 1.0f)                            \
+    X(ENC_DIR_MS, PARAM_INT32, PFLAG_D, 100, 10, 30000)                                 \
     X(HOME_DUTY, PARAM_FLOAT, PFLAG_D, 0.5f, 0.05f, 1.0f)                               \
     X(HOME_TIMEOUT_S, PARAM_FLOAT, PFLAG_D, 60.0f, 1.0f, 600.0f)                        \
     X(PID_KP, PARAM_FLOAT, 0, 0.5f, 0.0f, 100.0f)                                       \

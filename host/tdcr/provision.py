@@ -84,6 +84,8 @@ def controller_parameters(robot: Robot, config: ControllerConfig | int) -> dict[
         "ACT_COUNT": config.actuators,
         "STROKE_MIN": 0.0,
         "STROKE_MAX": stroke_mm,
+        # The firmware refuses SPEED_MAX above SPEED_RATED: the rating first.
+        "SPEED_RATED": act.max_speed * 1e3,
         "SPEED_MAX": act.max_speed * 1e3,
     }
     for j, k in enumerate(config.segments):
@@ -147,6 +149,30 @@ def _order(changes: list[Change]) -> list[Change]:
     return sorted(changes, key=lambda c: c.name == "SEG_INDEX")
 
 
+def _set_all(params: ParamClient, changes: list[Change], current: dict[str, Param]) -> None:
+    """Set every change. The firmware refuses a write that breaks a cross-check with the values it
+    has (STROKE_MIN < STROKE_MAX, SPEED_MAX <= SPEED_RATED, ...), which depends on the order: a
+    refused one is tried again after the others, as long as a pass makes progress. SEG_INDEX
+    stays last (see _order): only a board with everything else set claims its segment."""
+    pending = [change for change in changes if change.name != "SEG_INDEX"]
+    last = [change for change in changes if change.name == "SEG_INDEX"]
+    while pending or last:
+        if not pending:
+            pending, last = last, []
+        refused: list[tuple[Change, ParamError]] = []
+        for change in pending:
+            try:
+                params.set(change.name, change.new, current[change.name].type)
+            except ParamError as exc:
+                refused.append((change, exc))
+        if len(refused) == len(pending):
+            exc = refused[0][1]
+            raise ParamError(f"{exc} (parameters of the stroke, cable mapping, limits and segment "
+                             f"index only change while disarmed, and the controller refuses values "
+                             f"that break its cross-checks: see its STATUSTEXT, `tdcr status`)") from None
+        pending = [change for change, _ in refused]
+
+
 def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int, save: bool = True,
               dry_run: bool = False) -> Report:
     """Give one controller everything the robot description says it needs.
@@ -169,12 +195,7 @@ def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int,
     changes = _order(differences(current, wanted))
     if dry_run:
         return Report(config.index, config.segments, tuple(changes), 0, False, dry_run=True)
-    for change in changes:
-        try:
-            params.set(change.name, change.new, current[change.name].type)
-        except ParamError as exc:
-            raise ParamError(f"{exc} (parameters of the stroke, cable direction and segment index "
-                             f"only change while disarmed: disarm first)") from None
+    _set_all(params, changes, current)
     after = params.list() if changes else current
     wrong = differences(after, wanted)
     if wrong:

@@ -147,7 +147,7 @@ def test_a_value_the_board_refuses_is_an_error(board):
     fake, params = board
     robot = load_robot("prototype")
     long_stroke = dataclasses.replace(robot, actuator=dataclasses.replace(robot.actuator, stroke=3.0))
-    with pytest.raises(ParamError, match="STROKE_MAX = 3000.0 was not taken.*disarm first"):
+    with pytest.raises(ParamError, match="STROKE_MAX = 3000.0 was not taken.*only change while disarmed.*cross-checks"):
         provision(params, long_stroke, 0)
     assert fake.saved_params is None and fake.value("SEG_INDEX") == 255  # identity never half-set
 

@@ -10,7 +10,7 @@ import pathlib
 from tdcr import inventory, provision
 from tdcr.cli import targets
 from tdcr.errors import ParamError, UsageError
-from tdcr.link import Param
+from tdcr.link import Param, ParamClient
 
 
 def register(subparsers) -> None:
@@ -94,10 +94,30 @@ def run_set(args: argparse.Namespace) -> int:
     with found:
         params = controller.params()
         for name, value in pairs:
-            param = params.set(name, value)
+            param = _set_saying_why(params, name, value)
             print(f"{name:<16} {_show(param)}")
     print("set in RAM only: `tdcr param save` stores them in flash")
     return 0
+
+
+def _set_saying_why(params: ParamClient, name: str, value: float | int) -> Param:
+    """params.set, with the controller's own reason (its STATUSTEXT, sent before the PARAM_VALUE
+    that keeps the old value: the cross-check or lock it broke) in the error."""
+    def from_target(msg) -> bool:
+        return (msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == params.target_system
+                and msg.get_srcComponent() == params.target_component)
+
+    with params.channel.waiter(from_target) as texts:
+        try:
+            return params.set(name, value)
+        except ParamError as exc:
+            said = []
+            while (msg := texts.get(0.0)) is not None:
+                text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else msg.text
+                said.append(text.rstrip("\0"))
+            if not said:
+                raise
+            raise ParamError(f"{exc}: the controller says \"{'; '.join(said)}\"") from None
 
 
 def backup_name(controller: inventory.FoundController) -> str:

@@ -18,7 +18,7 @@ void setUp(void)
         .min_mm = 0.0f, .max_mm = 150.0f, .limit_margin_mm = 0.5f, .speed_max_mm_s = 5.7f,
         .stall_duty = 0.3f, .stall_us = 500000, .jump_mm = 2.0f, .cable_zero_mm = 145.0f,
         .home_duty = 0.5f, .follow_error_mm = 2.0f, .follow_error_us = 100000,
-        .direction_duty = 0.3f, .direction_us = 150000};
+        .direction_duty = 0.15f, .direction_us = 100000};
     now = 0;
     raw = 1000;
     actuator_init(&act, &cfg, raw, now);
@@ -190,7 +190,7 @@ static void test_reversed_encoder_is_a_direction_fault_before_the_target_is_pass
     int ms = ms_until_fault(-1, &travel);
     TEST_ASSERT_TRUE_MESSAGE(ms > 0, "a reversed encoder must fault");
     TEST_ASSERT_BITS_HIGH(FAULT_ENCODER_DIRECTION, act.faults);
-    TEST_ASSERT_INT_WITHIN(1, 150, ms - driven_from_ms);   /* ENC_DIR_MS after the drive began */
+    TEST_ASSERT_INT_WITHIN(1, 100, ms - driven_from_ms);   /* ENC_DIR_MS after the drive began */
     /* The actuator really moved toward the target (the encoder said away), and far less than
      * the 10 mm it was asked for: it is stopped long before it could pass it. */
     TEST_ASSERT_TRUE(travel > 0.0f && travel < 1.0f);
@@ -201,6 +201,29 @@ static void test_correct_encoder_reaches_the_target_without_a_fault(void)
     float travel;
     TEST_ASSERT_EQUAL_INT(-1, ms_until_fault(+1, &travel));
     TEST_ASSERT_FLOAT_WITHIN(0.2f, 10.0f, travel);
+}
+
+static void test_reversing_at_full_speed_is_no_direction_fault(void)
+{
+    /* A motor with the sim's 50 ms lag: after a reversal its inertia carries it on the old way. */
+    cfg.pid.kff = 0.175f;
+    cfg.pid.slew_per_s = 50.0f;
+    actuator_configure(&act, &cfg);
+    encoder_set_position_mm(&act.encoder, 50.0f);
+    act.reference_mm = 50.0f;
+    double x = 0.0, v = 0.0;
+    for (int ms = 1; ms <= 6000; ms++) {
+        float target = ms < 3000 ? 80.0f : 20.0f;   /* out at full speed, then back at once */
+        now += 1000;
+        actuator_sense(&act, raw, now);
+        float duty = actuator_control(&act, target, 0.0f, 0.001f, now);
+        double goal_v = fabsf(duty) > 0.08f ? 5.7 * (fabs(duty) - 0.08) / 0.92 * (duty > 0 ? 1 : -1) : 0.0;
+        v += (goal_v - v) * (1.0 - exp(-0.001 / 0.05));
+        x += v * 0.001;
+        raw = (uint16_t)(1000 + (int32_t)floor(x * 20.0));
+        TEST_ASSERT_EQUAL_INT_MESSAGE(0, act.faults, "a reversal is not a reversed encoder");
+    }
+    TEST_ASSERT_TRUE(x < 15.0);   /* it did turn back */
 }
 
 static void test_lagging_actuator_is_a_following_error_after_its_time(void)
@@ -250,7 +273,7 @@ static void test_driving_with_a_frozen_encoder_is_a_direction_fault_after_its_ti
     int driven_since = -1, fault_at = -1;
     for (int ms = 1; ms <= 2000 && fault_at < 0; ms++) {
         float duty = tick(50.0f + 0.01f * (float)ms);   /* a slow ramp: duty grows from 0 */
-        if (driven_since < 0 && duty >= cfg.direction_duty) {
+        if (driven_since < 0 && duty >= cfg.stall_duty) {
             driven_since = ms;
         }
         if (act.faults & FAULT_ENCODER_DIRECTION) {
@@ -258,7 +281,7 @@ static void test_driving_with_a_frozen_encoder_is_a_direction_fault_after_its_ti
         }
     }
     TEST_ASSERT_TRUE(driven_since > 0 && fault_at > 0);
-    TEST_ASSERT_INT_WITHIN(1, 150, fault_at - driven_since);
+    TEST_ASSERT_INT_WITHIN(1, 200, fault_at - driven_since);   /* twice ENC_DIR_MS: not at all */
 }
 
 static void test_homing_seek_at_the_end_stop_is_no_direction_fault_but_a_wrong_way_count_is(void)
@@ -305,6 +328,7 @@ int main(void)
     RUN_TEST(test_homing_step_drives_back_until_the_end_stop);
     RUN_TEST(test_reversed_encoder_is_a_direction_fault_before_the_target_is_passed);
     RUN_TEST(test_correct_encoder_reaches_the_target_without_a_fault);
+    RUN_TEST(test_reversing_at_full_speed_is_no_direction_fault);
     RUN_TEST(test_lagging_actuator_is_a_following_error_after_its_time);
     RUN_TEST(test_a_brief_following_error_is_no_fault);
     RUN_TEST(test_driving_with_a_frozen_encoder_is_a_direction_fault_after_its_time);

@@ -310,7 +310,7 @@ static void test_jammed_actuator_is_a_direction_fault_that_stops_everything(void
         }
     }
     TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
-    /* Driven and not moving at all: ENC_DIR_MS (150 ms) sees it before STALL_MS (500 ms). */
+    /* Driven and not moving at all: twice ENC_DIR_MS (200 ms) sees it before STALL_MS (500 ms). */
     TEST_ASSERT_BITS_HIGH(FAULT_ENCODER_DIRECTION, controller_fault_flags(&ctl));
     TEST_ASSERT_FALSE(any_output());
 }
@@ -318,7 +318,7 @@ static void test_jammed_actuator_is_a_direction_fault_that_stops_everything(void
 static void test_jammed_actuator_is_a_stall_fault_that_stops_everything(void)
 {
     boot(3);
-    params_set(P_ENC_DIR_MS, 60000, false);       /* the stall check on its own */
+    params_set(P_ENC_DIR_MS, 30000, false);       /* the stall check on its own */
     params_set(P_FOLLOW_ERR_MM, 1000.0f, false);
     reconfigure();
     TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));

@@ -377,7 +377,7 @@ static void test_param_set_cross_checks_refuse_with_the_rule_named_and_the_kept_
     TEST_ASSERT_TRUE(statustext_contains("needs STALL_DUTY <= PID_OUT_MAX"));
     TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.3f, set_param("STALL_DUTY", 0.7f));
     TEST_ASSERT_TRUE(statustext_contains("STALL_DUTY: needs STALL_DUTY <= HOME_DUTY"));
-    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.3f, set_param("ENC_DIR_DUTY", 0.6f));
+    TEST_ASSERT_FLOAT_WITHIN(1e-6f, 0.15f, set_param("ENC_DIR_DUTY", 0.6f));
     TEST_ASSERT_TRUE(statustext_contains("ENC_DIR_DUTY: needs ENC_DIR_DUTY <= HOME_DUTY"));
     TEST_ASSERT_FLOAT_WITHIN(1e-6f, 5.7f, set_param("SPEED_MAX", 8.0f));
     TEST_ASSERT_TRUE(statustext_contains("SPEED_MAX: needs SPEED_MAX <= SPEED_RATED"));
@@ -407,7 +407,7 @@ static void test_a_home_outside_the_stroke_makes_the_config_invalid_and_arming_r
     TEST_ASSERT_BITS_HIGH(TDCR_FAULT_CONFIG_INVALID, request_status(HOST_A).fault_flags);
     /* ... but nothing arms or homes on it, and the refusal says which rule. */
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_DENIED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
-    TEST_ASSERT_TRUE(statustext_contains("arm refused: config needs ACT2_HOME inside"));
+    TEST_ASSERT_TRUE(statustext_contains("arm refused: needs ACT2_HOME inside"));
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_DENIED, command(MAV_CMD_TDCR_HOME, -1, TDCR_HOME_METHOD_END_STOP));
     TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl()->state);
     double before = true_mm(1);
