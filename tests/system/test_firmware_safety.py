@@ -200,13 +200,15 @@ def test_arming_and_homing_with_invalid_parameters_are_refused_naming_the_rule(s
 
 
 def test_two_moves_at_once_the_second_is_refused_naming_the_first_which_completes(start_sim):
-    state = start_sim("prototype", fresh=True, assign=True, plant_log=True)
+    # Real time: the first move streams while a second tdcr starts up beside it (imports, IK)
+    # on a loaded machine; at 4x a 125 ms stall of its streaming thread would already be late.
+    state = start_sim("prototype", fresh=True, assign=True, plant_log=True, time_scale=1.0)
     assert tdcr("home", "--method", "current").returncode == 0
     target = bent_target()
     with connect(state) as link:
         controller = link.controllers[0]
-        # Slow enough (about 25 s of robot time) that the second is surely refused mid-motion.
-        first = subprocess.Popen([*TDCR, "move", "--position", target, "--arm", "--speed-scale", "0.15"],
+        # Slow enough (about 10 s) that the second is surely refused mid-motion.
+        first = subprocess.Popen([*TDCR, "move", "--position", target, "--arm", "--speed-scale", "0.4"],
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                  env=dict(os.environ))
         try:
@@ -215,8 +217,9 @@ def test_two_moves_at_once_the_second_is_refused_naming_the_first_which_complete
             wait_for(lambda: link.commander(controller), 5.0, "the commander in TDCR_CONTROLLER_STATUS")
             system, component = link.commander(controller)
             second = tdcr("move", "--position", "0.0,0.0,0.22", "--arm", timeout=60)
-            assert first.poll() is None, "the first move ended before the second was refused"
+            first_done = first.poll() is not None
             out, err = first.communicate(timeout=120)
+            assert not first_done, f"the first move ended before the second was refused: {err}; second: {second.stderr}"
         finally:
             if first.poll() is None:
                 first.kill()
