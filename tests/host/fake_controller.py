@@ -86,6 +86,8 @@ class FakeController:
         self.saved_params: dict | None = None
         # Test switches.
         self.ack_override: dict[int, int] = {}  # command -> MAV_RESULT to answer instead
+        self.refusal_text: dict[int, str] = {}  # command -> STATUSTEXT sent before its ACK
+        self.ack_to: tuple[int, int] | None = None  # address ACKs to this host, not the sender
         self.drop_commands = 0  # ignore this many COMMAND_LONGs (lost packets)
         self.drop_identity_requests = 0  # ignore this many requests for TDCR_SEGMENT_INFO
         self.telemetry_pause_after_home = 0.0  # s without heartbeats or telemetry after a HOME ack
@@ -221,8 +223,10 @@ class FakeController:
             result = self.ack_override.get(msg.command)
             if result is None:
                 result = self._command(msg)
+            if msg.command in self.refusal_text:  # the firmware says why before it refuses
+                self._send(self._mav.statustext_encode(4, self.refusal_text[msg.command].encode()))
             if msg.target_component == self.component or result != MAV_RESULT_UNSUPPORTED:
-                self._ack(msg.command, result, (msg.get_srcSystem(), msg.get_srcComponent()))
+                self._ack(msg.command, result, self.ack_to or (msg.get_srcSystem(), msg.get_srcComponent()))
             if msg.command == protocol.MAV_CMD_TDCR_HOME:
                 self._telemetry_paused_until = time.monotonic() + self.telemetry_pause_after_home
             if msg.command == MAV_CMD_REQUEST_MESSAGE and result == MAV_RESULT_ACCEPTED:

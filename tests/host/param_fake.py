@@ -100,7 +100,7 @@ class ParamTableController(FakeController):
                 kind, low, high = self.table[name]
                 value = msg.param_value
                 integral = kind == REAL32 or value == math.floor(value)
-                if math.isfinite(value) and low <= value <= high and integral:
+                if math.isfinite(value) and low <= value <= high and integral and self._cross_checks(name, value):
                     self.params[name] = (value, kind)
                     self.set_log.append(name)
                     if name == "SEG_INDEX":
@@ -108,6 +108,12 @@ class ParamTableController(FakeController):
                 self._send(self._param_value(name))  # always: the value now in force
             return
         super()._handle(msg)
+
+    def _cross_checks(self, name: str, value: float) -> bool:
+        """Two of the firmware's per-write rules (core/settings.c), whose order matters."""
+        values = {key: v for key, (v, _) in self.params.items()}
+        values[name] = value
+        return values["STROKE_MIN"] < values["STROKE_MAX"] and values["SPEED_MAX"] <= values["SPEED_RATED"]
 
     def _command(self, msg) -> int:
         if msg.command == MAV_CMD_PREFLIGHT_STORAGE:

@@ -152,6 +152,18 @@ def test_a_value_the_board_refuses_is_an_error(board):
     assert fake.saved_params is None and fake.value("SEG_INDEX") == 255  # identity never half-set
 
 
+@pytest.mark.parametrize("speed", [0.004, 0.008])
+def test_writes_the_firmware_refuses_in_one_order_are_retried_in_another(board, speed):
+    """Slower actuators: SPEED_RATED 4 is refused while SPEED_MAX is 5.7 (SPEED_MAX <= SPEED_RATED),
+    so it is tried again after SPEED_MAX; faster ones work in the first pass."""
+    fake, params = board
+    robot = load_robot("prototype")
+    changed = dataclasses.replace(robot, actuator=dataclasses.replace(robot.actuator, max_speed=speed))
+    report = provision(params, changed, 0)
+    assert fake.value("SPEED_RATED") == pytest.approx(speed * 1e3) and fake.value("SPEED_MAX") == pytest.approx(speed * 1e3)
+    assert report.saved and fake.set_log[-1] == "SEG_INDEX"  # identity still last
+
+
 def test_an_older_firmware_without_the_parameters_is_told_to_reflash():
     with FakeController() as fake:
         channel = Channel(fake.connection)
