@@ -56,7 +56,7 @@ static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
 
 /* A drive: a run of ticks at |duty| >= threshold with one sign. Returns true when it began. */
 static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_t count,
-                        uint64_t now_us)
+                        uint32_t now_us)
 {
     int8_t direction = duty >= threshold ? 1 : (duty <= -threshold ? -1 : 0);
     if (direction == d->direction) {
@@ -84,21 +84,22 @@ static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
 {
     const actuator_config_t *cfg = &act->config;
     int32_t count = act->encoder.count;
+    uint32_t now = (uint32_t)now_us;
     bool implausible = false;
     actuator_drive_t *d = &act->drive;
-    if (!track_drive(d, duty, cfg->direction_duty, count, now_us) && d->direction != 0) {
+    if (!track_drive(d, duty, cfg->direction_duty, count, now) && d->direction != 0) {
         uint32_t window_us = cfg->direction_us / 2u;
-        if (now_us - d->window_us >= window_us) {
+        if ((uint32_t)(now - d->window_us) >= window_us) {
             bool first = d->window_us == d->since_us;
             int32_t progress = (count - d->window_count) * d->direction;
             implausible = !first && progress < -DIRECTION_JITTER_COUNTS;
             d->window_count = count;
-            d->window_us = now_us;
+            d->window_us = now;
         }
     }
     actuator_drive_t *hard = &act->hard_drive;
-    if (!track_drive(hard, duty, cfg->stall_duty, count, now_us) && hard->direction != 0 &&
-        !still_allowed && now_us - hard->since_us >= 2ull * cfg->direction_us &&
+    if (!track_drive(hard, duty, cfg->stall_duty, count, now) && hard->direction != 0 &&
+        !still_allowed && (uint64_t)(uint32_t)(now - hard->since_us) >= 2ull * cfg->direction_us &&
         (count - hard->start_count) * hard->direction <= 0) {
         implausible = true;
     }

@@ -34,12 +34,13 @@ typedef struct {
                                    FAULT_ENCODER_DIRECTION                                  */
 } actuator_config_t;
 
-/* A run of control ticks driven one way (direction plausibility, actuator.c). */
+/* A run of control ticks driven one way (direction plausibility, actuator.c). Times are the low
+ * 32 bits of the clock: only differences under 71 minutes are taken. */
 typedef struct {
     int8_t direction;           /* +1 / -1 while driven at or above a duty, else 0          */
-    uint64_t since_us;          /* when the drive began, with the count then                */
+    uint32_t since_us;          /* when the drive began, with the count then                */
     int32_t start_count;
-    uint64_t window_us;         /* start of the current check window, with the count then   */
+    uint32_t window_us;         /* start of the current check window, with the count then   */
     int32_t window_count;
 } actuator_drive_t;
 

@@ -223,6 +223,11 @@ void app_estop(app_t *app)
     write_outputs(app);
 }
 
+void app_write_outputs(app_t *app)
+{
+    write_outputs(app);
+}
+
 bool app_save_params(app_t *app)
 {
     if (param_store_save()) {

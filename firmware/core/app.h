@@ -73,6 +73,8 @@ void app_refresh_configuration(app_t *app);
 
 /* Services the link invokes. */
 void app_estop(app_t *app);                 /* outputs to 0 on the hal at once             */
+void app_write_outputs(app_t *app);         /* the controller's duties and enable to the hal now
+                                               (after a disarm: off before its ACK leaves) */
 bool app_save_params(app_t *app);           /* false: saving failed (fault raised)        */
 bool app_reload_params(app_t *app);
 bool app_reset_params(app_t *app, bool keep_identity);

@@ -523,7 +523,9 @@ static uint8_t run_command(app_t *app, uint16_t command, const float p[7], sende
             return result_of(r, "arm");
         }
         if (p[0] == 0.0f) {
-            return result_of(controller_disarm(c), "disarm");
+            uint8_t result = result_of(controller_disarm(c), "disarm");
+            app_write_outputs(app);   /* outputs off before the ACK, not at the next tick */
+            return result;
         }
         return MAV_RESULT_DENIED;
     case MAV_CMD_TDCR_RELEASE:

@@ -327,8 +327,11 @@ class RobotLink:
                 controller.commands.send(command, params, timeout=0.3, retries=2)
                 continue
             except LinkError as exc:
-                if estop:
-                    problems.append(str(exc))
+                explained = commander_rule.explain(exc, controller.name) if isinstance(exc, CommandError) else exc
+                if estop or isinstance(explained, commander_rule.DrivenByAnotherHost):
+                    # Another host drives it now (ours ended, e.g. by its watchdog): e-stopping
+                    # would cut that host's motion. Say so instead.
+                    problems.append(str(explained))
                     continue
             try:
                 controller.commands.send(protocol.MAV_CMD_TDCR_ESTOP, [], timeout=0.3, retries=2)

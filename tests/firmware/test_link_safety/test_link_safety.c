@@ -700,8 +700,26 @@ static void test_driver_enable_is_on_only_while_armed_or_homing(void)
     TEST_ASSERT_FALSE(fake_driver_enabled());
     homed_and_armed_by(HOST_A);
     TEST_ASSERT_TRUE(fake_driver_enabled());
-    TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_COMPONENT_ARM_DISARM, 0, 0));
+    for (int k = 1; k <= 10; k++) {   /* driving */
+        send_setpoint_from(HOST_A, 0.220f + 0.0001f * (float)k);
+        run_ms(20);
+    }
+    TEST_ASSERT_TRUE(fake_pwm(0) != 0);
+    /* A disarm cuts the outputs before its ACK leaves, in the poll that took it. */
+    mavlink_message_t msg;
+    mavlink_msg_command_long_pack_chan(HOST_SYS, HOST_A, MAVLINK_COMM_0, &msg, 1, 0,
+                                       MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0);
+    send_msg(&msg);
+    link_receive(app_instance(), NULL, 0, app_instance()->now_us);   /* nothing: no tick either */
+    size_t n = fake_serial_pending_rx();
+    uint8_t bytes[MAVLINK_MAX_PACKET_LEN];
+    TEST_ASSERT_TRUE(n <= sizeof bytes);
+    n = hal_serial_read(bytes, n);
+    link_receive(app_instance(), bytes, (uint32_t)n, app_instance()->now_us);   /* no tick ran */
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl()->state);
+    TEST_ASSERT_EQUAL_INT(0, fake_pwm(0));
     TEST_ASSERT_FALSE(fake_driver_enabled());
+    run_ms(2);
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
     TEST_ASSERT_TRUE(fake_driver_enabled());
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_TDCR_ESTOP, 0, 0));
