@@ -120,7 +120,7 @@ def test_offline_by_default_prepares_the_project_core_first(capsys, project, mon
     assert code == 0, out
     (call,) = _calls(log)
     assert call["core"] == str(core)
-    assert "all 21 parameters already as the robot file says, saved to flash" in out
+    assert "all 22 parameters already as the robot file says, saved to flash" in out
     assert "rebooted" not in out  # nothing that needs one changed
 
 
