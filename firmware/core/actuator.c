@@ -50,6 +50,73 @@ static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
     return now_us - quiet_since >= act->config.stall_us;
 }
 
+/* Counts the wrong way within one check window that are still taken for jitter (an actuator
+ * pushing on its end stop may rock by a count), not for a reversed encoder. */
+#define DIRECTION_JITTER_COUNTS 1
+
+/* A drive: a run of ticks at |duty| >= threshold with one sign. Returns true when it began. */
+static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_t count,
+                        uint32_t now_us)
+{
+    int8_t direction = duty >= threshold ? 1 : (duty <= -threshold ? -1 : 0);
+    if (direction == d->direction) {
+        return false;
+    }
+    *d = (actuator_drive_t){.direction = direction, .since_us = now_us, .start_count = count,
+                            .window_count = count, .window_us = now_us};
+    return true;
+}
+
+/*
+ * Direction plausibility.
+ * - Wrong way: driven at direction_duty or more, the counts of each window of direction_us / 2
+ *   from the second one on must not go against the drive. The first window is left out: after
+ *   a reversal the actuator's inertia still carries it the old way for a motor time constant or
+ *   so (the sim's 50 ms lag), while a reversed encoder reads the wrong way all along, faster
+ *   and faster. So a reversed encoder is seen direction_us after the drive began.
+ * - Not at all (where standing still is not allowed): driven at stall_duty or more (the duty
+ *   that surely moves it) for twice direction_us with no net count its way since the drive
+ *   began. Unlike the stall check, counts rocking back and forth (a broken encoder channel) do
+ *   not pass for motion.
+ */
+static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
+                                  bool still_allowed)
+{
+    const actuator_config_t *cfg = &act->config;
+    int32_t count = act->encoder.count;
+    uint32_t now = (uint32_t)now_us;
+    bool implausible = false;
+    actuator_drive_t *d = &act->drive;
+    if (!track_drive(d, duty, cfg->direction_duty, count, now) && d->direction != 0) {
+        uint32_t window_us = cfg->direction_us / 2u;
+        if ((uint32_t)(now - d->window_us) >= window_us) {
+            bool first = d->window_us == d->since_us;
+            int32_t progress = (count - d->window_count) * d->direction;
+            implausible = !first && progress < -DIRECTION_JITTER_COUNTS;
+            d->window_count = count;
+            d->window_us = now;
+        }
+    }
+    actuator_drive_t *hard = &act->hard_drive;
+    if (!track_drive(hard, duty, cfg->stall_duty, count, now) && hard->direction != 0 &&
+        !still_allowed && (uint64_t)(uint32_t)(now - hard->since_us) >= 2ull * cfg->direction_us &&
+        (count - hard->start_count) * hard->direction <= 0) {
+        implausible = true;
+    }
+    return implausible;
+}
+
+/* Following error: beyond follow_error_mm continuously for follow_error_us. */
+static bool following_too_far(actuator_t *act, float position_mm, uint64_t now_us)
+{
+    bool far = fabsf(act->reference_mm - position_mm) > act->config.follow_error_mm;
+    if (far && !act->following_far) {
+        act->following_far_since_us = now_us;
+    }
+    act->following_far = far;
+    return far && now_us - act->following_far_since_us >= act->config.follow_error_us;
+}
+
 float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
                        uint64_t now_us)
 {
@@ -83,6 +150,12 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
         (position < cfg->min_mm - cfg->limit_margin_mm && duty < 0.0f)) {
         act->faults |= FAULT_STROKE_LIMIT;
     }
+    if (following_too_far(act, position, now_us)) {
+        act->faults |= FAULT_FOLLOWING_ERROR;
+    }
+    if (direction_implausible(act, duty, now_us, false)) {
+        act->faults |= FAULT_ENCODER_DIRECTION;
+    }
     act->duty = duty;
     return duty;
 }
@@ -90,6 +163,9 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
 bool actuator_home_step(actuator_t *act, uint64_t now_us)
 {
     float duty = -act->config.home_duty;
+    if (direction_implausible(act, duty, now_us, true)) {
+        act->faults |= FAULT_ENCODER_DIRECTION;
+    }
     if (update_stall(act, duty, now_us)) {
         /* The end stop is reached: this is position 0. */
         encoder_set_position_mm(&act->encoder, 0.0f);
@@ -104,6 +180,9 @@ void actuator_stop(actuator_t *act)
 {
     act->duty = 0.0f;
     act->driving = false;
+    act->following_far = false;
+    act->drive.direction = 0;
+    act->hard_drive.direction = 0;
     pid_reset(&act->pid);
     act->reference_mm = encoder_position_mm(&act->encoder);
 }

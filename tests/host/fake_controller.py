@@ -92,6 +92,8 @@ class FakeController:
         self.saved_params: dict | None = None
         # Test switches.
         self.ack_override: dict[int, int] = {}  # command -> MAV_RESULT to answer instead
+        self.refusal_text: dict[int, str] = {}  # command -> STATUSTEXT sent before its ACK
+        self.ack_to: tuple[int, int] | None = None  # address ACKs to this host, not the sender
         self.drop_commands = 0  # ignore this many COMMAND_LONGs (lost packets)
         self.drop_identity_requests = 0  # ignore this many requests for TDCR_SEGMENT_INFO
         self.telemetry_pause_after_home = 0.0  # s without heartbeats or telemetry after a HOME ack
@@ -203,7 +205,7 @@ class FakeController:
     def _status(self):
         return self._mav.tdcr_controller_status_encode(
             int(self.now() * 1e6), 0, self.faults, 50, self.accepted, self.rejected, 1000, 20,
-            self.state, 0)
+            self.state, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def _segment_info(self, seg: FakeSegment):
         lo = [seg.nominal - self.home_position] * 3
@@ -214,8 +216,8 @@ class FakeController:
             len(self.segments), 3 * len(self.segments), seg.sections, 2, self.board.encode(),
             self.queue_capacity, int(self.lead_max * 1000))
 
-    def _ack(self, command: int, result: int):
-        self._send(self._mav.command_ack_encode(command, result, 0, 0, 255, 190))
+    def _ack(self, command: int, result: int, to: tuple[int, int] = (255, 190)):
+        self._send(self._mav.command_ack_encode(command, result, 0, 0, *to))
 
     # -- behaviour -------------------------------------------------------------------------------
     def _handle(self, msg) -> None:
@@ -232,8 +234,10 @@ class FakeController:
             result = self.ack_override.get(msg.command)
             if result is None:
                 result = self._command(msg)
+            if msg.command in self.refusal_text:  # the firmware says why before it refuses
+                self._send(self._mav.statustext_encode(4, self.refusal_text[msg.command].encode()))
             if msg.target_component == self.component or result != MAV_RESULT_UNSUPPORTED:
-                self._ack(msg.command, result)
+                self._ack(msg.command, result, self.ack_to or (msg.get_srcSystem(), msg.get_srcComponent()))
             if msg.command == protocol.MAV_CMD_TDCR_HOME:
                 self._telemetry_paused_until = time.monotonic() + self.telemetry_pause_after_home
             if msg.command == MAV_CMD_REQUEST_MESSAGE and result == MAV_RESULT_ACCEPTED:
@@ -310,6 +314,8 @@ class FakeController:
                 if self.state == ARMED:
                     self.state = DISARMED
             return MAV_RESULT_ACCEPTED
+        if cmd == protocol.MAV_CMD_TDCR_RELEASE:
+            return MAV_RESULT_ACCEPTED if self.state == ARMED else MAV_RESULT_TEMPORARILY_REJECTED
         if cmd == protocol.MAV_CMD_TDCR_HOME:
             if self.state != DISARMED:
                 return MAV_RESULT_TEMPORARILY_REJECTED
