@@ -132,8 +132,8 @@ def _arrived_before_due(fake) -> bool:
 def test_a_stalled_host_is_absorbed_by_the_queues(robot2):
     fakes, link, model = robot2
     streamer, traj, goal = _move(model, link)
-    # 0.15 s of host = 0.45 s on the controllers' clocks: less than the 0.56 s queued.
-    result = streamer.run(traj, on_progress=_stall_once(traj.duration / 3, 0.15))
+    # 0.1 s of host = 0.3 s on the controllers' clocks: well within the 0.56 s queued.
+    result = streamer.run(traj, on_progress=_stall_once(traj.duration / 3, 0.1))
     assert result.settled and np.allclose(result.measured, goal, atol=5e-4)
     assert result.retimed == 0.0
     assert all(f.state == ARMED and not f.faults for f in fakes)

@@ -64,6 +64,7 @@ FALLBACK_LEAD_S = 0.1
 # A tick is sent only while it can still reach the controllers before it is due: this many of
 # the link's fastest round trips ahead (at least MIN_HOST_LEAD_S); later, the plan is re-timed.
 MIN_AHEAD_RTTS = 4
+MIN_AHEAD_LEAD_FRACTION = 0.25
 
 
 @contextlib.contextmanager
@@ -330,7 +331,9 @@ class Streamer:
         period = max(1.0 / (self.rate_hz * scale), 1.0 / MAX_HOST_RATE_HZ)  # host s between ticks
         robot_lead = self.auto_lead() if self.lead_time is None else self.lead_time
         lead = max(robot_lead / scale, MIN_HOST_LEAD_S)  # host s
-        min_ahead = min(self._min_ahead(), lead / 2)
+        # A quarter of the lead at least: the link's fastest round trip says little about a
+        # loaded host's next few milliseconds, and re-timing a little early costs nothing.
+        min_ahead = min(max(self._min_ahead(), lead * MIN_AHEAD_LEAD_FRACTION), lead / 2)
         self.host_period, self.host_lead = period, lead
         self._robot_step_us = period * scale * 1e6
         host_start = time.monotonic() + lead
