@@ -86,8 +86,11 @@ def controller_parameters(robot: Robot, config: ControllerConfig | int) -> dict[
         "STROKE_MAX": stroke_mm,
         "SPEED_MAX": act.max_speed * 1e3,
     }
+    # The boards get the file's [[segments]] as written; a [calibration] is the host's alone
+    # (docs/robot.md), so a calibrated file provisions exactly as its nominal one.
+    segments = robot.nominal_segments
     for j, k in enumerate(config.segments):
-        seg = robot.segments[k]
+        seg = segments[k]
         if seg.tendon_count != TENDONS_PER_CONTROLLER_SEGMENT:
             raise RobotFileError(f"{robot.source}: segment {k} has {seg.tendon_count} tendons; a controller "
                                  f"drives {TENDONS_PER_CONTROLLER_SEGMENT} per segment")
@@ -98,7 +101,7 @@ def controller_parameters(robot: Robot, config: ControllerConfig | int) -> dict[
             values[f"SEG{j + 1}_ANG{t + 1}"] = math.degrees(angle) % 360.0
         values[f"SEG{j + 1}_SECTIONS"] = seg.sections
         # A cable ending at segment k runs straight through segments 0..k at home.
-        straight_mm = sum(s.length for s in robot.segments[:k + 1]) * 1e3
+        straight_mm = sum(s.length for s in segments[:k + 1]) * 1e3
         for t in range(TENDONS_PER_CONTROLLER_SEGMENT):
             n = j * TENDONS_PER_CONTROLLER_SEGMENT + t + 1
             # Firmware: cable = CABLE0 + sign * position, position 0 at the retracted end stop.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import pathlib
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from typing import Any, Callable
 
@@ -72,14 +72,40 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True)
+class Calibration:
+    """What `tdcr calibrate fit` found beyond the segments' geometry ([calibration], docs/robot.md).
+
+    The calibrated geometry (lengths, tendon radii and angles) replaces the file's in
+    Robot.segments, so every kinematic caller uses it; the rest lives here. All of it is the
+    host's: the controllers keep the nominal [[segments]] (Robot.nominal_segments).
+    """
+
+    tendon_offsets: tuple[float, ...]  # m per actuator: pull past home at which the tendon is just taut, straight
+    tendon_stretch: tuple[float, ...]  # per segment: cable stretch per unit of bending shortening (0 = none)
+    bending_stiffness: tuple[float, ...]  # per segment: EI relative to segment 0
+    frame_rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad, rotation vector, base -> measurement frame
+    frame_translation: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, the base's origin in the measurement frame
+    tip_marker: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, the tracked point in the tip frame
+    model: str = ""  # which candidate model the fit chose
+
+
+@dataclass(frozen=True)
 class Robot:
     """A serial chain of segments, base to tip, and the actuator model pulling their cables."""
 
     name: str
-    segments: tuple[Segment, ...]
+    segments: tuple[Segment, ...]  # the kinematic model: calibrated geometry when calibrated
     actuator: Actuator
     source: str = "<memory>"  # where it was loaded from, for messages
     controllers: tuple[ControllerConfig, ...] = ()  # as written in the file; () = none given
+    calibration: Calibration | None = None
+    # The [[segments]] as written: what the controllers store and report (provision, match checks)
+    # and what the cables' home lengths are measured from. None = the same as segments.
+    nominal: tuple[Segment, ...] | None = None
+
+    @property
+    def nominal_segments(self) -> tuple[Segment, ...]:
+        return self.segments if self.nominal is None else self.nominal
 
     @property
     def actuator_count(self) -> int:
@@ -199,6 +225,7 @@ _TOP_KEYS: dict[str, tuple[bool, str]] = {
     "actuator": (True, "a table [actuator]"),
     "segments": (True, "one or more [[segments]] tables"),
     "controllers": (False, "[[controllers]] tables, one per segment controller board"),
+    "calibration": (False, "a table [calibration] written by `tdcr calibrate fit`"),
 }
 
 _ACTUATOR_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
@@ -226,6 +253,55 @@ _CONTROLLER_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
     "connection": (False, _connection),
     "cable_pull": (False, _cable_pull),
     "encoder_reversed": (False, _booleans),
+}
+
+def _vector3(what: str) -> Callable[[Any], tuple[float, float, float]]:
+    def parse(value: Any) -> tuple[float, float, float]:
+        if not isinstance(value, list) or len(value) != 3:
+            raise _Bad(what)
+        return tuple(_number(v, what) for v in value)
+
+    return parse
+
+
+def _numbers(value: Any) -> tuple[float, ...]:
+    what = "a list of numbers, one per tendon of the segment"
+    if not isinstance(value, list) or not value:
+        raise _Bad(what)
+    return tuple(_number(v, what) for v in value)
+
+
+def _non_negative(what: str) -> Callable[[Any], float]:
+    def parse(value: Any) -> float:
+        number = _number(value, what)
+        if number < 0:
+            raise _Bad(what)
+        return number
+
+    return parse
+
+
+def _name(value: Any) -> str:
+    if not isinstance(value, str):
+        raise _Bad("a string")
+    return value
+
+
+_CALIBRATION_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
+    "model": (False, _name),
+    "frame_rotation_deg": (False, _vector3("a rotation vector [x, y, z] in degrees")),
+    "frame_translation": (False, _vector3("a position [x, y, z] in m")),
+    "tip_marker": (False, _vector3("a position [x, y, z] in m in the tip frame")),
+    "segments": (True, lambda v: v),  # checked table by table below
+}
+
+_CALIBRATED_SEGMENT_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
+    "length": (False, _positive("a calibrated length > 0 in m")),
+    "tendon_radius": (False, _positive("a calibrated radius > 0 in m, below 1/max_curvature")),
+    "tendon_angles_deg": (False, _tendon_angles),
+    "tendon_offsets": (False, _numbers),
+    "tendon_stretch": (False, _non_negative("a stretch ratio >= 0 (0 = inextensible cables)")),
+    "bending_stiffness": (False, _positive("a bending stiffness > 0 relative to segment 0")),
 }
 
 DEFAULT_TENDON_ANGLES_DEG = (90.0, 210.0, 330.0)  # design.md section 2, the seed's Eq. 7
@@ -364,6 +440,59 @@ class _Reader:
                             f"{', '.join(map(str, missing))})", "incomplete [[controllers]]")
         return configs
 
+    def calibration(self, data: Any, segments: tuple[Segment, ...], actuator: Actuator
+                    ) -> tuple[tuple[Segment, ...], Calibration]:
+        """The calibrated segments (geometry replaced) and the rest of [calibration]."""
+        if not isinstance(data, dict):
+            raise self.fail("", "calibration", _TOP_KEYS["calibration"][1], data)
+        values = self.table(data, _CALIBRATION_KEYS, "[calibration] ")
+        tables = values["segments"]
+        if not isinstance(tables, list) or len(tables) != len(segments):
+            raise self.fail("[calibration] ", "segments",
+                            f"{len(segments)} [[calibration.segments]] tables, one per [[segments]] (a "
+                            f"calibration of another chain does not apply: fit it again)",
+                            f"{len(tables) if isinstance(tables, list) else tables}")
+        calibrated, offsets, stretch, stiffness = [], [], [], []
+        for k, (table, seg) in enumerate(zip(tables, segments)):
+            where = f"[[calibration.segments]] {k + 1}, "
+            if not isinstance(table, dict):
+                raise self.fail("[calibration] ", "segments", "an array of tables [[calibration.segments]]", table)
+            cal = self.table(table, _CALIBRATED_SEGMENT_KEYS, where)
+            if seg.extensible and "length" in cal:
+                raise self.fail(where, "length", "no calibrated length for an extensible segment "
+                                "(its length is a joint)", cal["length"])
+            length = cal.get("length", seg.length)
+            radius = cal.get("tendon_radius", seg.tendon_radius)
+            if radius >= 1.0 / seg.max_curvature:
+                raise self.fail(where, "tendon_radius", f"a radius below 1/max_curvature = "
+                                f"{1.0 / seg.max_curvature:.6g} m", radius)
+            if seg.sections > 0 and not seg.extensible and seg.max_curvature * length >= seg.sections * math.pi:
+                raise self.fail(where, "length", f"a length below sections * pi / max_curvature = "
+                                f"{seg.sections * math.pi / seg.max_curvature:.6g} m", length)
+            angles = cal.get("tendon_angles_deg", seg.tendon_angles)
+            for key, count in (("tendon_angles_deg", len(angles)), ("tendon_offsets", len(cal.get("tendon_offsets", angles)))):
+                if count != seg.tendon_count:
+                    raise self.fail(where, key, f"{seg.tendon_count} values, one per tendon of [[segments]] {k + 1}",
+                                    table[key])
+            own_offsets = cal.get("tendon_offsets", (0.0,) * seg.tendon_count)
+            if any(abs(o) >= actuator.stroke for o in own_offsets):
+                raise self.fail(where, "tendon_offsets", f"offsets smaller than the stroke ({actuator.stroke} m)",
+                                table["tendon_offsets"])
+            offsets.extend(own_offsets)
+            stretch.append(cal.get("tendon_stretch", 0.0))
+            stiffness.append(cal.get("bending_stiffness", 1.0))
+            if seg.extensible:
+                calibrated.append(replace(seg, tendon_radius=radius, tendon_angles=angles))
+            else:
+                calibrated.append(replace(seg, length=length, length_min=length, length_max=length,
+                                          tendon_radius=radius, tendon_angles=angles))
+        rotation = tuple(math.radians(a) for a in values.get("frame_rotation_deg", (0.0, 0.0, 0.0)))
+        return tuple(calibrated), Calibration(
+            tendon_offsets=tuple(offsets), tendon_stretch=tuple(stretch), bending_stiffness=tuple(stiffness),
+            frame_rotation=rotation, frame_translation=values.get("frame_translation", (0.0, 0.0, 0.0)),
+            tip_marker=values.get("tip_marker", (0.0, 0.0, 0.0)), model=values.get("model", ""),
+        )
+
     def robot(self, data: dict, default_name: str) -> Robot:
         unknown = sorted(set(data) - set(_TOP_KEYS))
         if unknown:
@@ -379,12 +508,18 @@ class _Reader:
             raise self.fail("", "segments", _TOP_KEYS["segments"][1], segments)
         parsed = tuple(self.segment(seg, i + 1) for i, seg in enumerate(segments))
         controllers = self.controllers(data["controllers"], parsed) if "controllers" in data else ()
+        actuator = self.actuator(data["actuator"])
+        calibrated, calibration = parsed, None
+        if "calibration" in data:
+            calibrated, calibration = self.calibration(data["calibration"], parsed, actuator)
         return Robot(
             name=data.get("name", default_name),
-            segments=parsed,
-            actuator=self.actuator(data["actuator"]),
+            segments=calibrated,
+            actuator=actuator,
             source=self.source,
             controllers=controllers,
+            calibration=calibration,
+            nominal=parsed if calibration is not None else None,
         )
 
 

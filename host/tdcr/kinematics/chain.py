@@ -32,20 +32,49 @@ from tdcr.robot import Robot
 
 @dataclass(frozen=True)
 class Tendon:
-    """One actuator's cable: the segment it ends at (0-based), its radius and angle."""
+    """One actuator's cable: the segment it ends at (0-based), its radius and angle, and how its
+    length at the actuator relates to its path through the robot."""
 
     segment: int
     radius: float
     angle: float
+    # m, the cable length its actuator holds at home_position: the straight path at the file's
+    # nominal lengths (the controllers' ACTn_HOME), calibrated or not.
+    home_length: float = 0.0
+    # m, cable length at the actuator minus the path length, taut and unstretched: 0 for a
+    # nominal robot; calibrated, home_length - calibrated straight path - the tendon's offset.
+    offset: float = 0.0
 
 
 def tendon_routing(robot: Robot) -> list[Tendon]:
-    """Every cable in actuator order: segment by segment, tendons in the file's order."""
-    return [
-        Tendon(k, seg.tendon_radius, angle)
-        for k, seg in enumerate(robot.segments)
-        for angle in seg.tendon_angles
-    ]
+    """Every cable in actuator order: segment by segment, tendons in the file's order.
+
+    This is where a calibration's per-tendon terms enter the kinematics: every cable length the
+    host computes or reads (cable_lengths, ChainModel.cables, bends_from_cables, the limits) is
+    the length at the actuator, the same as the controllers' (docs/robot.md [calibration]).
+    """
+    offsets = robot.calibration.tendon_offsets if robot.calibration else None
+    tendons = []
+    for k, seg in enumerate(robot.segments):
+        home = sum(s.length for s in robot.nominal_segments[:k + 1])
+        straight = sum(s.length for s in robot.segments[:k + 1])
+        for angle in seg.tendon_angles:
+            offset = 0.0 if offsets is None else home - straight - offsets[len(tendons)]
+            tendons.append(Tendon(k, seg.tendon_radius, angle, home, offset))
+    return tendons
+
+
+def _stretch_model(robot: Robot):
+    """The stretch of every cable for one shape (mechanics.ShapeStretch) when the robot's cables
+    stretch (calibrated), else None."""
+    if robot.calibration is None or not any(robot.calibration.tendon_stretch):
+        return None
+    from tdcr.kinematics.mechanics import ShapeStretch, TendonMechanics
+    return ShapeStretch(TendonMechanics.of(robot))
+
+
+def _stretches(stretch, q: Sequence[float]) -> np.ndarray:
+    return np.asarray(stretch(q))
 
 
 def home_bends(robot: Robot) -> list[Bend]:
@@ -150,15 +179,20 @@ def batch_forward(
 
 
 def cable_lengths(robot: Robot, bends: Sequence[Bend]) -> list[float]:
-    """Path length of every actuator's cable, summed over the segments it runs through."""
+    """Length of every actuator's cable: its path summed over the segments it runs through
+    (plus, calibrated, its offset less its stretch under the tensions holding the shape)."""
     lengths = []
     for tendon in tendon_routing(robot):
         lengths.append(
-            sum(
+            tendon.offset + sum(
                 tendon_path_length(bends[k], robot.segments[k].sections, tendon.radius, tendon.angle)
                 for k in range(tendon.segment + 1)
             )
         )
+    mechanics = _stretch_model(robot)
+    if mechanics is not None:
+        stretch = _stretches(mechanics, flatten(bends))
+        lengths = [length - float(x) for length, x in zip(lengths, stretch)]
     return lengths
 
 
@@ -176,8 +210,12 @@ def batch_cable_lengths(robot: Robot, u: np.ndarray, v: np.ndarray, s: np.ndarra
     for tendon in tendon_routing(robot):
         k = tendon.segment + 1
         w = u[:, :k] * math.cos(tendon.angle) + v[:, :k] * math.sin(tendon.angle)
-        columns.append((sigma[:, :k] * (s[:, :k] - tendon.radius * w)).sum(axis=1))
-    return np.stack(columns, axis=1)
+        columns.append(tendon.offset + (sigma[:, :k] * (s[:, :k] - tendon.radius * w)).sum(axis=1))
+    lengths = np.stack(columns, axis=1)
+    if robot.calibration is not None and any(robot.calibration.tendon_stretch):
+        from tdcr.kinematics.mechanics import TendonMechanics, stretches
+        lengths = lengths - stretches(TendonMechanics.of(robot), np.stack([u, v], axis=2))
+    return lengths
 
 
 def bends_from_cables(robot: Robot, lengths: Sequence[float]) -> list[Bend]:
@@ -190,6 +228,8 @@ def bends_from_cables(robot: Robot, lengths: Sequence[float]) -> list[Bend]:
     """
     if len(lengths) != robot.actuator_count:
         raise ValueError(f"expected {robot.actuator_count} cable lengths, got {len(lengths)}")
+    if robot.calibration is not None:
+        return _calibrated_bends(robot, lengths)
     bends: list[Bend] = []
     start = 0
     for k, seg in enumerate(robot.segments):
@@ -208,6 +248,21 @@ def bends_from_cables(robot: Robot, lengths: Sequence[float]) -> list[Bend]:
     return bends
 
 
+def _calibrated_bends(robot: Robot, lengths: Sequence[float]) -> list[Bend]:
+    """The shape cable lengths give under a calibration's tendon mechanics: a cable pulled less
+    than its path needs is slack and holds nothing (mechanics.py), which the least-squares inverse
+    above cannot know."""
+    from tdcr.kinematics.mechanics import TendonMechanics, solve_shapes
+    values = np.asarray(lengths, dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"cable lengths must be finite, got {list(lengths)}")
+    routing = tendon_routing(robot)
+    straight = np.array([sum(s.length for s in robot.segments[:t.segment + 1]) for t in routing])
+    offset = np.array([t.offset for t in routing])
+    b, _ = solve_shapes(TendonMechanics.of(robot), (offset + straight - values)[None, :])
+    return [Bend(float(b[0, k, 0]), float(b[0, k, 1]), seg.length) for k, seg in enumerate(robot.segments)]
+
+
 # --- scalar kernels for the IK solver -------------------------------------------------------
 
 
@@ -218,11 +273,18 @@ class ChainModel:
         self.robot = robot
         self.segment_count = len(robot.segments)
         self.sections = [seg.sections for seg in robot.segments]
+        routing = tendon_routing(robot)
         # Per cable: last segment index, radius * cos(angle), radius * sin(angle).
         self.tendons = [
             (t.segment, t.radius * math.cos(t.angle), t.radius * math.sin(t.angle))
-            for t in tendon_routing(robot)
+            for t in routing
         ]
+        self.offsets = [t.offset for t in routing]
+        # Calibrated cables that stretch: the cable lengths a shape needs include the stretch
+        # under the tensions holding it (mechanics.py); None when they do not stretch.
+        self.mechanics = _stretch_model(robot)
+        self._stretch_q: tuple | None = None
+        self._stretch_jacobian: np.ndarray | None = None
 
     def tip(self, q: Sequence[float], with_jacobian: bool = True, with_direction: bool = False):
         """Tip position p, tip z-axis z, and their Jacobians as lists of 3N columns.
@@ -301,11 +363,14 @@ class ChainModel:
             for k, n in enumerate(self.sections)
         ]
         lengths = []
-        for last, dc, ds in self.tendons:
-            total = 0.0
+        for (last, dc, ds), offset in zip(self.tendons, self.offsets):
+            total = offset
             for k in range(last + 1):
                 total += sigma[k] * (q[3 * k + 2] - dc * q[3 * k] - ds * q[3 * k + 1])
             lengths.append(total)
+        if self.mechanics is not None:
+            stretch = _stretches(self.mechanics, q)
+            lengths = [length - float(x) for length, x in zip(lengths, stretch)]
         return lengths
 
     def cable_gradient(self, q: Sequence[float], cable: int) -> list[float]:
@@ -321,7 +386,29 @@ class ChainModel:
             grad[3 * k] = slope * u * inner - sigma * dc
             grad[3 * k + 1] = slope * v * inner - sigma * ds
             grad[3 * k + 2] = sigma
+        if self.mechanics is not None:
+            jacobian = self._stretch_derivatives(q)
+            grad = [g - float(d) for g, d in zip(grad, jacobian[cable])]
         return grad
+
+    def _stretch_derivatives(self, q: Sequence[float]) -> np.ndarray:
+        """d(stretch)/dq (cables x 3N) by central differences: the least-tension distribution is
+        piecewise smooth (a tendon joins or leaves at a cone's edge), so there is no neat closed
+        form; cached for the last q, since limit projection asks once per violated cable."""
+        key = tuple(float(x) for x in q)
+        if key != self._stretch_q:
+            step = 1e-7
+            columns = []
+            for i in range(len(key)):
+                if i % 3 == 2:
+                    columns.append(np.zeros(len(self.tendons)))  # s is fixed when calibrated
+                    continue
+                up, down = list(key), list(key)
+                up[i] += step
+                down[i] -= step
+                columns.append((_stretches(self.mechanics, up) - _stretches(self.mechanics, down)) / (2 * step))
+            self._stretch_q, self._stretch_jacobian = key, np.stack(columns, axis=1)
+        return self._stretch_jacobian
 
 
 def _rotated_vector_derivatives(u, v, sinc, g, c, a_sl, g_sl, r):

@@ -42,10 +42,9 @@ class JointLimits:
         self.model = model or ChainModel(robot)
         self.segments = robot.segments
         act = robot.actuator
-        # Straight path length of each cable: the sum of nominal lengths it runs through.
-        self.straight = [
-            sum(robot.segments[k].length for k in range(t.segment + 1)) for t in tendon_routing(robot)
-        ]
+        # Each cable's length at home_position: its straight path at the file's nominal lengths,
+        # as the controllers count it (calibration or not: strokes are the actuators').
+        self.straight = [t.home_length for t in tendon_routing(robot)]
         # x in [0, stroke]  <=>  l in [straight - (stroke - home), straight + home]
         self.cable_min = [s - (act.stroke - act.home_position) for s in self.straight]
         self.cable_max = [s + act.home_position for s in self.straight]

@@ -1,0 +1,229 @@
+"""Calibration data: actuator pulls and measured tip positions, from the ftdcr CSV format or a tdcr recording joined with a tracker export.
+
+Two inputs give the same Dataset:
+- the ftdcr format (../shared/data/ftdcr_v4/train.csv): `timestamp`, optional `pattern_label`,
+  one `<name>_mm` column per actuator in tendon order (pull, positive = cable shortened) and
+  `tip_x, tip_y, tip_z`, all in mm (a `_m` suffix on the pull columns means metres);
+- a `tdcr record` CSV (measured cable lengths l0.., m) joined by time with a tracker export
+  (Tracker's text export or a t,x,y,z CSV, read as `tdcr validate` reads them). A recording's
+  cable length l becomes a pull past home: home_length - l (docs/robot.md).
+Internally everything is in m; `unit` remembers what the file used, so predictions go back in it.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import pathlib
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tdcr.errors import UsageError
+from tdcr.kinematics.chain import tendon_routing
+from tdcr.robot import Robot
+
+TIP_COLUMNS = ("tip_x", "tip_y", "tip_z")
+_PULL_COLUMN = re.compile(r"^(?P<name>.+)_(?P<unit>mm|m)$")
+_UNITS = {"mm": 1000.0, "m": 1.0}
+# A tracker sample is joined to the recording only if the recording has a row this close in
+# time: cables interpolated across a longer gap (a pause in telemetry) are a guess.
+MAX_JOIN_GAP = 0.25  # s
+
+
+@dataclass
+class Dataset:
+    """Samples of one robot: what its actuators pulled and where the tracker saw the tip."""
+
+    source: str  # file name(s), for messages and the report
+    times: np.ndarray  # (M,) s, the data's own clock
+    pulls: np.ndarray  # (M, actuators) m, pull past home, positive = cable shortened
+    tips: np.ndarray  # (M, 3) m, measurement frame; NaN for an axis the tracker does not see
+    labels: list[str]  # (M,) the motion each sample belongs to ('' = unknown)
+    unit: float = 1.0  # the file's length unit per m (1000 for mm)
+    files: list[str] = field(default_factory=list)  # (M,) the file each sample came from
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def subset(self, rows: np.ndarray) -> "Dataset":
+        rows = np.asarray(rows)
+        return Dataset(self.source, self.times[rows], self.pulls[rows], self.tips[rows],
+                       [self.labels[i] for i in rows], self.unit, [self.files[i] for i in rows])
+
+
+def concatenate(datasets: list[Dataset]) -> Dataset:
+    if len(datasets) == 1:
+        return datasets[0]
+    units = {d.unit for d in datasets}
+    if len(units) > 1:
+        raise UsageError("the data files use different length units (mm and m): fit them separately "
+                         "or convert one")
+    return Dataset(
+        source=", ".join(d.source for d in datasets),
+        times=np.concatenate([d.times for d in datasets]),
+        pulls=np.concatenate([d.pulls for d in datasets]),
+        tips=np.concatenate([d.tips for d in datasets]),
+        labels=[label for d in datasets for label in d.labels],
+        unit=datasets[0].unit,
+        files=[f for d in datasets for f in d.files],
+    )
+
+
+def motion_class(label: str) -> str:
+    """The kind of motion a label names, for cross-validation: the label without its repetition
+    prefix (`rep2_`), hold suffix and numbers; a closed path (`..._circle`) is its own class.
+
+    `rep1_tendon0_id4_pull` -> tendon, `rep1_seg2_dir60` -> seg, `rep1_pair12_same_dir0_hold`
+    -> pair, `rep1_seg3_circle` -> circle.
+    """
+    text = re.sub(r"^rep\d+_", "", label.strip())
+    text = re.sub(r"_hold$", "", text)
+    if text.endswith("circle"):
+        return "circle"
+    first = re.sub(r"\d+", "", text.split("_")[0])
+    return first or text
+
+
+# --- the ftdcr format -----------------------------------------------------------------------
+
+def is_ftdcr(path: str | pathlib.Path) -> bool:
+    """True when the file's header names the ftdcr columns (tip_x, tip_y, tip_z)."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            header = next(csv.reader(line for line in handle if not line.startswith("#")), [])
+    except (OSError, UnicodeDecodeError):
+        return False
+    return all(c in [h.strip() for h in header] for c in TIP_COLUMNS)
+
+
+def read_ftdcr(path: str | pathlib.Path, actuators: int) -> Dataset:
+    """One ftdcr CSV; errors name the file, row and column."""
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{path}: cannot read: {exc}") from None
+    rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#")))
+    if not rows:
+        raise UsageError(f"{path}: empty file (expected a header row and samples)")
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in ("timestamp", *TIP_COLUMNS) if c not in header]
+    if missing:
+        raise UsageError(f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                         f"(columns: {', '.join(header)})")
+    pull_columns = [(i, m) for i, h in enumerate(header) if h not in TIP_COLUMNS
+                    and (m := _PULL_COLUMN.match(h))]
+    if not pull_columns:
+        raise UsageError(f"{path}: no actuator pull columns (named like servo_4_mm, one per tendon)")
+    if len(pull_columns) != actuators:
+        raise UsageError(f"{path}: {len(pull_columns)} pull columns "
+                         f"({', '.join(header[i] for i, _ in pull_columns)}) but the robot has {actuators} "
+                         f"tendons: the columns must be the robot's tendons in order")
+    units = {m.group("unit") for _, m in pull_columns}
+    if len(units) > 1:
+        raise UsageError(f"{path}: pull columns mix units ({', '.join(sorted(units))})")
+    unit = _UNITS[units.pop()]
+    if len(rows) < 2:
+        raise UsageError(f"{path}: a header but no rows")
+    time_col = header.index("timestamp")
+    tip_cols = [header.index(c) for c in TIP_COLUMNS]
+    label_col = header.index("pattern_label") if "pattern_label" in header else None
+    times, pulls, tips, labels = [], [], [], []
+    for number, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise UsageError(f"{path}: row {number} has {len(row)} cells, the header {len(header)}")
+
+        def value(col: int) -> float:
+            try:
+                x = float(row[col])
+            except ValueError:
+                raise UsageError(f"{path}: row {number}, column {header[col]}: not a number: "
+                                 f"{row[col]!r}") from None
+            if not math.isfinite(x):
+                raise UsageError(f"{path}: row {number}, column {header[col]}: {row[col]} "
+                                 f"(every value must be finite; drop the row)")
+            return x
+
+        times.append(value(time_col))
+        pulls.append([value(i) for i, _ in pull_columns])
+        tips.append([value(i) for i in tip_cols])
+        labels.append(row[label_col].strip() if label_col is not None else "")
+    return Dataset(str(path), np.array(times), np.array(pulls) / unit, np.array(tips) / unit,
+                   labels, unit, [str(path)] * len(times))
+
+
+# --- a tdcr recording joined with a tracker export --------------------------------------------
+
+def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot: Robot,
+                   time_offset: float | None = None, tracker_axes: str = "x,z") -> Dataset:
+    """A `tdcr record` CSV and a tracker export of the same motion, joined on the tracker's samples.
+
+    time_offset: recording t + offset = tracker t (default: the two start together, as
+    `tdcr validate` assumes). Each tracker sample gets the recording's cable lengths
+    interpolated at its time; samples outside the recording, or farther than MAX_JOIN_GAP from
+    its rows, are dropped.
+    """
+    from tdcr.motion.files import read_table
+    from tdcr.motion.validate import load_track
+    table = read_table(path)
+    count = robot.actuator_count
+    missing = [f"l{i}" for i in range(count) if not table.has(f"l{i}")]
+    if not table.has("t") or missing:
+        raise UsageError(f"{path}: not a tdcr recording of this robot: missing column"
+                         f"{'s' if len(missing) + (not table.has('t')) > 1 else ''} "
+                         f"{', '.join((['t'] if not table.has('t') else []) + missing)} "
+                         f"(columns: {', '.join(table.columns)})")
+    if table.has(f"l{count}"):
+        raise UsageError(f"{path}: the recording has more cables (l{count}, ...) than the robot's {count} "
+                         f"tendons: is --robot the robot it was recorded with?")
+    t = table.column("t")
+    lengths = np.stack([table.column(f"l{i}") for i in range(count)], axis=1)
+    keep = np.isfinite(t) & np.all(np.isfinite(lengths), axis=1)
+    if keep.sum() < 2:
+        raise UsageError(f"{path}: fewer than 2 rows with a time and every cable length")
+    order = np.argsort(t[keep])
+    t, lengths = t[keep][order], lengths[keep][order]
+    track = load_track(tracker, tracker_axes=tracker_axes)
+    offset = track.t[0] - t[0] if time_offset is None else time_offset
+    recording_time = track.t - offset
+    inside = (recording_time >= t[0]) & (recording_time <= t[-1])
+    after = np.clip(np.searchsorted(t, recording_time), 1, len(t) - 1)
+    nearest = np.minimum(np.abs(recording_time - t[after - 1]), np.abs(t[after] - recording_time))
+    inside &= nearest <= MAX_JOIN_GAP
+    if not inside.any():
+        raise UsageError(f"{tracker}: no tracker sample within {path}'s time range "
+                         f"{t[0]:.2f} - {t[-1]:.2f} s after the time offset {offset:.3f} s "
+                         f"(use --time-offset)")
+    joined = np.stack([np.interp(recording_time[inside], t, lengths[:, i]) for i in range(count)], axis=1)
+    home = np.array([tendon.home_length for tendon in tendon_routing(robot)])
+    rows = int(inside.sum())
+    # A recording names no motions: cross-validation folds such data by file (or time).
+    return Dataset(f"{path} + {tracker}", track.t[inside], home[None, :] - joined, track.xyz[inside],
+                   [""] * rows, 1.0, [str(path)] * rows)
+
+
+def load(paths: list[str], robot: Robot, trackers: list[str] | None = None,
+         time_offset: float | None = None, tracker_axes: str = "x,z") -> Dataset:
+    """Every data file as one Dataset: ftdcr CSVs as they are; tdcr recordings joined in order
+    with the tracker exports (the i-th recording with the i-th tracker file)."""
+    if not paths:
+        raise UsageError("no data files given")
+    trackers = list(trackers or [])
+    recordings = [p for p in paths if not is_ftdcr(p)]
+    for p in paths:
+        if not pathlib.Path(p).is_file():
+            raise UsageError(f"{p}: no such file")
+    if len(recordings) != len(trackers):
+        raise UsageError(f"{len(recordings)} tdcr recording(s) ({', '.join(recordings) or 'none'}) but "
+                         f"{len(trackers)} --tracker file(s): give one tracker export per recording, in "
+                         f"order (files with tip_x,tip_y,tip_z columns need none)")
+    pending = iter(trackers)
+    parts = []
+    for p in paths:
+        if p in recordings:
+            parts.append(read_recording(p, next(pending), robot, time_offset, tracker_axes))
+        else:
+            parts.append(read_ftdcr(p, robot.actuator_count))
+    return concatenate(parts)
