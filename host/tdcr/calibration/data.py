@@ -89,13 +89,15 @@ def motion_class(label: str) -> str:
 # --- the ftdcr format -----------------------------------------------------------------------
 
 def is_ftdcr(path: str | pathlib.Path) -> bool:
-    """True when the file's header names the ftdcr columns (tip_x, tip_y, tip_z)."""
+    """True when the file's header names any ftdcr column (timestamp, pattern_label, tip_x..):
+    such a file is read, and its errors named, as one; anything else is taken for a recording."""
     try:
         with open(path, newline="", encoding="utf-8-sig") as handle:
             header = next(csv.reader(line for line in handle if not line.startswith("#")), [])
     except (OSError, UnicodeDecodeError):
         return False
-    return all(c in [h.strip() for h in header] for c in TIP_COLUMNS)
+    names = {h.strip() for h in header}
+    return bool(names & {"timestamp", "pattern_label", *TIP_COLUMNS})
 
 
 def read_ftdcr(path: str | pathlib.Path, actuators: int) -> Dataset:
@@ -211,10 +213,16 @@ def load(paths: list[str], robot: Robot, trackers: list[str] | None = None,
     if not paths:
         raise UsageError("no data files given")
     trackers = list(trackers or [])
-    recordings = [p for p in paths if not is_ftdcr(p)]
     for p in paths:
         if not pathlib.Path(p).is_file():
             raise UsageError(f"{p}: no such file")
+        try:
+            text = pathlib.Path(p).read_text(encoding="utf-8-sig")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"{p}: cannot read: {exc}") from None
+        if not any(line.strip() and not line.startswith("#") for line in text.splitlines()):
+            raise UsageError(f"{p}: empty file (expected a header row and samples)")
+    recordings = [p for p in paths if not is_ftdcr(p)]
     if len(recordings) != len(trackers):
         raise UsageError(f"{len(recordings)} tdcr recording(s) ({', '.join(recordings) or 'none'}) but "
                          f"{len(trackers)} --tracker file(s): give one tracker export per recording, in "

@@ -57,6 +57,9 @@ class FitResult:
     evaluations: int
     message: str
     prior_bound: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # held by its prior
+    # Combinations of parameters the data did not pin (their priors did): weights by parameter
+    # index, a unit vector in prior-scaled units, e.g. one segment's three offsets together.
+    unseen: list[dict[int, float]] = field(default_factory=list)
     noise: float = 0.0  # m, the residual unit the data showed (robust RMS of the tip error per axis)
 
     @property
@@ -113,7 +116,21 @@ def _residual_scale(result, data_rows: int, parameters: int) -> float:
     return math.sqrt(max(float(np.sum(weights * residual ** 2)) / max(data_rows - parameters, 1), 1e-30))
 
 
-def _uncertainty(result, data_rows: int, priors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _unseen(covariance: np.ndarray, priors: np.ndarray) -> list[dict[int, float]]:
+    """Directions in which the posterior spread is still most of the prior's: eigenvectors of
+    the prior-scaled covariance with eigenvalue > 0.5, each as its weights above 0.2."""
+    scaled = covariance / np.outer(priors, priors)
+    values, vectors = np.linalg.eigh(scaled)
+    out = []
+    for value, vector in sorted(zip(values, vectors.T), key=lambda pair: -pair[0]):
+        if value <= 0.5:
+            break
+        vector = vector * np.sign(vector[np.argmax(np.abs(vector))])
+        out.append({int(i): float(vector[i]) for i in np.flatnonzero(np.abs(vector) > 0.2)})
+    return out
+
+
+def _uncertainty(result, data_rows: int, priors: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
     """1-sigma of each parameter, and which ones their prior rather than the data held.
 
     Posterior covariance (J_d^T J_d / s^2 + diag(1/prior^2))^-1: J_d the loss-weighted data
@@ -127,9 +144,9 @@ def _uncertainty(result, data_rows: int, priors: np.ndarray) -> tuple[np.ndarray
     try:
         covariance = np.linalg.inv(information)
     except np.linalg.LinAlgError:
-        return np.full(len(priors), np.inf), np.ones(len(priors), dtype=bool)
+        return np.full(len(priors), np.inf), np.ones(len(priors), dtype=bool), []
     variance = np.maximum(np.diag(covariance), 0.0)
-    return np.sqrt(variance), variance / priors ** 2 > 0.5
+    return np.sqrt(variance), variance / priors ** 2 > 0.5, _unseen(covariance, priors)
 
 
 def _robust_loss(data_rows: int):
@@ -204,10 +221,10 @@ def fit(robot: Robot, data: Dataset, spec: ModelSpec, tolerance: float = 1e-10,
             noise = max(noise * ratio, NOISE_FLOOR * robot_length(model.nominal))
             initial = result.x
     x = result.x
-    sigma, prior_bound = _uncertainty(result, rows, priors)
+    sigma, prior_bound, unseen = _uncertainty(result, rows, priors)
     errors = tip_errors(model.predict(x, pulls), data.tips)
     return FitResult(model, x, sigma, model.robot(x), errors, time.perf_counter() - started,
-                     evaluations, str(result.message), prior_bound, noise)
+                     evaluations, str(result.message), prior_bound, unseen, noise)
 
 
 def folds(data: Dataset) -> list[str]:

@@ -63,6 +63,9 @@ def summary(calibration: Calibration, nominal_errors: np.ndarray | None = None) 
         "total_seconds": calibration.seconds,
         "evaluations": result.evaluations,
         "parameters": parameter_rows(result, chosen.fold_parameters if chosen else None),
+        "noise_mm": result.noise * 1e3,
+        "unseen": [{result.model.parameters[i].name: w for i, w in direction.items()}
+                   for direction in result.unseen],
         "candidates": [_validation(v, length) for v in calibration.validations],
     }
     if nominal_errors is not None:
@@ -98,14 +101,18 @@ def text(summary_: dict) -> list[str]:
                f"({f['mean_percent']:.2f} %), median {f['median_mm']:.2f}, max {f['max_mm']:.1f} mm "
                f"({summary_['evaluations']} evaluations, {summary_['fit_seconds']:.1f} s; all "
                f"{summary_['total_seconds']:.1f} s)")
-    out.append("parameters (1-sigma; 'prior' = the data did not pin it, its prior did; "
-               "folds = range over the cross-validation fits):")
+    out.append(f"parameters (1-sigma, for a tip noise of {summary_['noise_mm']:.2f} mm per axis; 'prior' = the "
+               f"data did not pin it, its prior did; folds = range over the cross-validation fits):")
     for row in summary_["parameters"]:
         unit = f" {row['unit']}" if row["unit"] else ""
         flags = (" prior" if row["held_by_prior"] else "") + (" AT BOUND" if row["at_bound"] else "")
         folds = f"  folds {row['fold_min']:.3f} .. {row['fold_max']:.3f}" if "fold_min" in row else ""
+        start = "start" if row["name"].startswith("frame") else "nominal"
         out.append(f"  {row['name']:<30} {row['value']:10.3f} +- {row['sigma']:.3f}{unit:<4} "
-                   f"(nominal {row['nominal']:.3f}){flags}{folds}")
+                   f"({start} {row['nominal']:.3f}){flags}{folds}")
+    for direction in summary_["unseen"]:
+        out.append("not seen by the data (held by the priors): " + " ".join(
+            f"{w:+.2f} {name}" for name, w in direction.items()))
     return out
 
 

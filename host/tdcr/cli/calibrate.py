@@ -1,0 +1,143 @@
+"""Calibration commands: fit a robot file's [calibration] to recorded data, evaluate a robot file on data."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shlex
+
+import numpy as np
+
+from tdcr.errors import UsageError
+
+
+def register(subparsers) -> None:
+    calibrate = subparsers.add_parser(
+        "calibrate", help="fit the robot's real geometry, tendon offsets and stretch to tracked tip data")
+    sub = calibrate.add_subparsers(dest="calibrate_command", metavar="SUBCOMMAND", required=True)
+
+    fit = sub.add_parser("fit", help="fit a calibration and write it into a copy of the robot file")
+    fit.add_argument("data", nargs="+", metavar="DATA.csv",
+                     help="ftdcr-format CSVs (pulls and tip in mm), or tdcr recordings joined with --tracker")
+    _data_options(fit)
+    fit.add_argument("--robot", required=True, metavar="NOMINAL.toml",
+                     help="the nominal robot file (or built-in name); its [[segments]] are the start")
+    fit.add_argument("--out", required=True, metavar="CALIBRATED.toml",
+                     help="where to write the robot file with its [calibration] (may be NOMINAL.toml itself)")
+    fit.add_argument("--model", default="auto", metavar="NAME",
+                     help="auto (default): choose among the candidates by cross-validation by motion; or one "
+                          "of " + ", ".join(_model_names()) + " (no cross-validation, faster)")
+    fit.add_argument("--plot", metavar="FILE.png", help="also write residual plots")
+    fit.add_argument("--json", action="store_true", help="machine-readable report")
+    fit.set_defaults(func=run_fit)
+
+    evaluate = sub.add_parser("evaluate", help="predict the tip for every row of a data file with a robot file")
+    evaluate.add_argument("data", metavar="DATA.csv")
+    _data_options(evaluate)
+    evaluate.add_argument("--robot", required=True, metavar="CALIBRATED.toml", help="robot file to evaluate")
+    evaluate.add_argument("--predictions", required=True, metavar="OUT.csv",
+                          help="write timestamp,tip_x,tip_y,tip_z per row, in the data's frame and units")
+    evaluate.add_argument("--json", action="store_true",
+                          help="print mean, median and max error (mm and %% of the robot's length) as JSON")
+    evaluate.set_defaults(func=run_evaluate)
+
+
+def _model_names() -> list[str]:
+    from tdcr.calibration.model import MODELS
+    return list(MODELS)
+
+
+def _data_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--tracker", action="append", metavar="TRACK.csv",
+                        help="tracker export (Tracker text export or t,x,y,z CSV) of a tdcr recording in DATA; "
+                             "one per recording, in order")
+    parser.add_argument("--time-offset", type=float, metavar="S",
+                        help="recording t + S = tracker t (default: they start together)")
+    parser.add_argument("--tracker-axes", default="x,z", metavar="A,B",
+                        help="robot axes of a 2-D Tracker export's x and y (default x,z)")
+
+
+def _load(args, robot):
+    from tdcr.calibration import data
+    paths = args.data if isinstance(args.data, list) else [args.data]
+    return data.load(paths, robot, args.tracker, args.time_offset, args.tracker_axes)
+
+
+def run_fit(args) -> int:
+    from tdcr.calibration import fit, model, report, store
+    from tdcr.robot import parse_robot
+    text = store.nominal_text(args.robot)
+    robot = parse_robot(text, args.robot)
+    dataset = _load(args, robot)
+    if args.model == "auto":
+        candidates = model.CANDIDATES
+    elif args.model in model.MODELS:
+        candidates = (model.MODELS[args.model],)
+    else:
+        raise UsageError(f"--model {args.model!r}: expected auto or one of {', '.join(model.MODELS)}")
+    result = fit.calibrate(robot, dataset, candidates)
+    summary = report.summary(result, _nominal_errors(robot, dataset))
+    command = " ".join(shlex.quote(a) for a in ["tdcr", "calibrate", "fit", *args.data, "--robot", args.robot,
+                                                 "--out", args.out, "--model", args.model])
+    store.write(args.out, store.calibrated_text(text, result, command))
+    if args.plot:
+        report.plot(result, args.plot)
+    summary["out"] = args.out
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    for line in report.text(summary):
+        print(line)
+    print(f"wrote {args.out}" + (f"; plots in {args.plot}" if args.plot else ""))
+    return 0
+
+
+def _nominal_errors(robot, dataset) -> np.ndarray | None:
+    """The uncalibrated model's tip errors (taut cables, the file's geometry), its frame the best
+    rigid fit: the 'before' of the report."""
+    from dataclasses import replace
+
+    from tdcr.calibration.fit import tip_errors
+    from tdcr.calibration.model import kabsch
+    from tdcr.kinematics import bends_from_cables, forward, tendon_routing
+    nominal = replace(robot, segments=robot.nominal_segments, calibration=None, nominal=None)
+    home = np.array([t.home_length for t in tendon_routing(nominal)])
+    try:
+        tips = np.array([forward(bends_from_cables(nominal, list(home - p)))[:3, 3] for p in dataset.pulls])
+    except ValueError:
+        return None
+    full = np.all(np.isfinite(dataset.tips), axis=1)
+    if full.sum() < 3:
+        return None
+    rotation, translation = kabsch(tips[full], dataset.tips[full])
+    return tip_errors(tips @ rotation.T + translation, dataset.tips)
+
+
+def run_evaluate(args) -> int:
+    from tdcr.calibration import report
+    from tdcr.calibration.fit import tip_errors
+    from tdcr.calibration.model import predict_tips
+    from tdcr.robot import load_robot
+    robot = load_robot(args.robot)
+    dataset = _load(args, robot)
+    predicted = predict_tips(robot, dataset.pulls)
+    errors = tip_errors(predicted, dataset.tips)
+    try:
+        with open(args.predictions, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["timestamp", "tip_x", "tip_y", "tip_z"])
+            for t, tip in zip(dataset.times, predicted * dataset.unit):
+                writer.writerow([repr(float(t))] + [f"{v:.6f}" for v in tip])
+    except OSError as exc:
+        raise UsageError(f"{args.predictions}: cannot write: {exc}") from None
+    stats = report.evaluation(robot, errors)
+    if args.json:
+        print(json.dumps(stats, indent=2))
+        return 0
+    if robot.calibration is None:
+        print(f"note: {args.robot} has no [calibration]: the nominal model, tips in the robot's base frame")
+    print(f"{stats['n']} rows of {args.data}: tip error mean {stats['mean_mm']:.2f} mm "
+          f"({stats['mean_percent']:.2f} % of {robot.name}'s length), median {stats['median_mm']:.2f} mm, "
+          f"max {stats['max_mm']:.1f} mm; predictions in {args.predictions}")
+    return 0
