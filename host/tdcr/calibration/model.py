@@ -247,18 +247,25 @@ class CalibrationModel:
         pulls_past = pulls - np.array(robot.calibration.tendon_offsets)[None, :]
         taut = pulls_past - shortening(mech, b)[0] > 0.0  # the solution's active set, kept
         gradient = energy_gradient(mech, b, pulls_past, taut)
-        flat = b.reshape(m, -1)
-        view = np.empty((m, 3, 2 * n))
+        # d(view)/db: every bend component's difference in one batch (FK per call costs more in
+        # numpy's overhead than in arithmetic).
         step_b = 1e-7
-        for c in range(2 * n):
-            moved = flat.copy()
-            moved[:, c] += step_b
-            view[:, :, c] = (_view(robot, moved.reshape(b.shape)) - tips) / step_b
+        moved = np.repeat(b.reshape(1, m, -1), 2 * n, axis=0)
+        moved[np.arange(2 * n), :, np.arange(2 * n)] += step_b
+        view = (_view(robot, moved.reshape(2 * n * m, n, 2)).reshape(2 * n, m, 3) - tips[None]) / step_b
+        view = view.transpose(1, 2, 0)  # (M, 3, 2N)
         shape_rhs = np.zeros((m, 2 * n, len(x)))
         direct = np.zeros((m, 3, len(x)))
-        tip_in_base = None
+        tip_in_base = _tip(robot, b)
+        _, grad = shortening(mech, b)
+        springs = mech.springs
         for j, p in enumerate(self.parameters):
             h = 1e-6 * p.prior
+            if p.kind == "offset":
+                # e_i = pull_i - offset_i enters dE/db as -c_i e_i dg_i/db (while taut): exact.
+                g_i = grad[p.index] if grad.ndim == 2 else grad[:, p.index, :]
+                shape_rhs[:, :, j] = springs[p.index] * taut[:, p.index, None] * g_i
+                continue
             moved_x = x.copy()
             moved_x[j] += h
             moved_robot = self.robot(moved_x)
@@ -268,8 +275,6 @@ class CalibrationModel:
                 shape_rhs[:, :, j] = (energy_gradient(moved_mech, b, moved_pulls, taut) - gradient) / h
             if p.kind in ("rotation", "translation"):
                 # The frame moves a tip already computed: no FK needed.
-                if tip_in_base is None:
-                    tip_in_base = _tip(robot, b)
                 direct[:, :, j] = (_framed(moved_robot, tip_in_base) - tips) / h
             elif p.kind in _VIEW_KINDS:
                 direct[:, :, j] = (_view(moved_robot, b) - tips) / h

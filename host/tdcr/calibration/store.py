@@ -19,8 +19,8 @@ from tdcr.errors import UsageError
 from tdcr.robot import Robot, builtin_robot_names, builtin_robot_text, parse_robot
 
 
-def _round(value: float, digits: int = 7) -> float:
-    """Enough significant digits for the file (um and 1e-4 deg), none of the float noise."""
+def _round(value: float, digits: int = 9) -> float:
+    """Enough significant digits for the file (nm, 1e-6 deg), none of the float noise."""
     if value == 0 or not math.isfinite(value):
         return float(value)
     return float(f"{value:.{digits}g}")
@@ -41,15 +41,9 @@ def nominal_text(robot_arg: str) -> str:
 
 def calibrated_text(text: str, calibration: Calibration, command: str = "") -> str:
     """The robot file text with [calibration] set from a fit (any earlier one replaced)."""
-    doc = tomlkit.parse(text)
-    if "calibration" in doc:
-        del doc["calibration"]
     result = calibration.fit
-    robot: Robot = result.robot
-    cal = robot.calibration
     sigma = {p.name: s for p, s in zip(result.model.parameters, result.sigma)}
     length = robot_length(result.model.nominal)
-    table = tomlkit.table()
     chosen = calibration.chosen
     when = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M")
     lines = [f"Fitted by `tdcr calibrate fit` on {when} from {calibration.data.source} "
@@ -61,53 +55,79 @@ def calibrated_text(text: str, calibration: Calibration, command: str = "") -> s
                      f"{chosen.mean * 1e3:.2f} mm ({100 * chosen.mean / length:.2f} % of the length).")
     lines.append(f"On the fitted data: mean {result.errors.mean() * 1e3:.2f} mm, max {result.errors.max() * 1e3:.1f} mm. "
                  f"Comments give each value's 1-sigma.")
-    lines.append("Host only: the controllers keep the [[segments]] above; `tdcr calibrate evaluate` checks it.")
-    for line in lines:
+    return with_calibration(text, result.robot, lines, sigma)
+
+
+def with_calibration(text: str, robot: Robot, header: list[str] = (), sigma: dict[str, float] | None = None) -> str:
+    """The robot file text with [calibration] set to robot.calibration and robot.segments' geometry
+    (any earlier [calibration] replaced); header: comment lines atop the table; sigma: 1-sigma by
+    parameter name (calibration.model), written as comments."""
+    doc = tomlkit.parse(text)
+    if "calibration" in doc:
+        del doc["calibration"]
+    sigma = sigma or {}
+    cal = robot.calibration
+    table = tomlkit.table()
+    for line in [*header, "Host only: the controllers keep the [[segments]] above (docs/robot.md)."]:
         table.add(tomlkit.comment(line))
-    table.add("model", result.spec.name)
-    rotation = [_round(math.degrees(a)) for a in cal.frame_rotation]
-    table.add("frame_rotation_deg", rotation)
+    if cal.model:
+        table.add("model", cal.model)
+    table.add("frame_rotation_deg", [_round(math.degrees(a)) for a in cal.frame_rotation])
     table["frame_rotation_deg"].comment("base -> tracker frame, rotation vector")
     table.add("frame_translation", [_round(v) for v in cal.frame_translation])
     table["frame_translation"].comment("m, the base's origin in the tracker frame")
     if any(cal.tip_marker):
         table.add("tip_marker", [_round(v) for v in cal.tip_marker])
-        table["tip_marker"].comment("m, the tracked point in the tip frame, +- " + ", ".join(
-            f"{sigma.get(f'tip marker {a}', 0) * 1e3:.2f}" for a in "xyz") + " mm")
+        table["tip_marker"].comment("m, the tracked point in the tip frame" + (", +- " + ", ".join(
+            f"{sigma[f'tip marker {a}'] * 1e3:.2f}" for a in "xyz") + " mm" if "tip marker x" in sigma else ""))
     segments = tomlkit.aot()
     first = 0
     for k, seg in enumerate(robot.segments):
         entry = tomlkit.table()
         nominal = robot.nominal_segments[k]
-        entry.add("length", _round(seg.length))
-        entry["length"].comment(f"m, +- {sigma.get(f'segment {k} length', 0) * 1e3:.2f} mm "
-                                f"(nominal {nominal.length:g})")
+
+        def note(key: str, text: str) -> None:
+            entry[key].comment(text)
+
+        if not seg.extensible:
+            entry.add("length", _round(seg.length))
+            note("length", _plus_minus(sigma, f"segment {k} length", 1e3, "mm", "m, ")
+                 + f" (nominal {nominal.length:g})")
         entry.add("tendon_radius", _round(seg.tendon_radius))
-        entry["tendon_radius"].comment(f"m, +- {sigma.get(f'segment {k} tendon radius', 0) * 1e3:.3f} mm "
-                                       f"(nominal {nominal.tendon_radius:g})")
-        angles = [_round(math.degrees(a) % 360.0 if math.degrees(a) % 360.0 <= 180.0 else
-                         math.degrees(a) % 360.0 - 360.0) for a in seg.tendon_angles]
-        entry.add("tendon_angles_deg", angles)
-        turn = [sigma.get(f"tendon {first + t} angle", sigma.get(f"segment {k} tendon angles", 0.0))
-                for t in range(seg.tendon_count)]
-        entry["tendon_angles_deg"].comment("+- " + ", ".join(f"{math.degrees(s):.2f}" for s in turn) + " deg")
-        offsets = list(cal.tendon_offsets[first:first + seg.tendon_count])
-        entry.add("tendon_offsets", [_round(o) for o in offsets])
-        entry["tendon_offsets"].comment("m, pull at which each is just taut, straight; +- " + ", ".join(
-            f"{sigma.get(f'tendon {first + t} offset', 0) * 1e3:.2f}" for t in range(seg.tendon_count)) + " mm")
+        note("tendon_radius", _plus_minus(sigma, f"segment {k} tendon radius", 1e3, "mm", "m, ", 3)
+             + f" (nominal {nominal.tendon_radius:g})")
+        entry.add("tendon_angles_deg", [_round(_wrapped(math.degrees(a))) for a in seg.tendon_angles])
+        spread = [sigma.get(f"tendon {first + t} angle", sigma.get(f"segment {k} tendon angles"))
+                  for t in range(seg.tendon_count)]
+        note("tendon_angles_deg", "deg" + ("" if None in spread else ", +- " + ", ".join(
+            f"{math.degrees(x):.2f}" for x in spread)))
+        entry.add("tendon_offsets", [_round(o) for o in cal.tendon_offsets[first:first + seg.tendon_count]])
+        spread = [sigma.get(f"tendon {first + t} offset") for t in range(seg.tendon_count)]
+        note("tendon_offsets", "m, pull at which each is just taut, straight" + ("" if None in spread else
+             "; +- " + ", ".join(f"{x * 1e3:.2f}" for x in spread) + " mm"))
         entry.add("tendon_stretch", _round(cal.tendon_stretch[k], 5))
-        if f"segment {k} cable stretch" in sigma:
-            entry["tendon_stretch"].comment(f"+- {sigma[f'segment {k} cable stretch']:.4f}")
+        note("tendon_stretch", "per unit of bending shortening" + _plus_minus(sigma, f"segment {k} cable stretch",
+                                                                              1.0, "", ", ", 4))
         entry.add("bending_stiffness", _round(cal.bending_stiffness[k], 5))
-        if f"segment {k} log bending stiffness" in sigma:
-            entry["bending_stiffness"].comment(
-                f"relative to segment 0, +- {100 * sigma[f'segment {k} log bending stiffness']:.1f} %")
+        note("bending_stiffness", "EI relative to segment 0")
         segments.append(entry)
         first += seg.tendon_count
     table.add("segments", segments)
     doc.add(tomlkit.nl())
     doc.add("calibration", table)
     return tomlkit.dumps(doc)
+
+
+def _plus_minus(sigma: dict, name: str, scale: float, unit: str, prefix: str = "", digits: int = 2) -> str:
+    if name not in sigma:
+        return prefix.rstrip(", ")
+    return f"{prefix}+- {sigma[name] * scale:.{digits}f}" + (f" {unit}" if unit else "")
+
+
+def _wrapped(degrees: float) -> float:
+    """-180 < degrees <= 180."""
+    d = degrees % 360.0
+    return d - 360.0 if d > 180.0 else d
 
 
 def write(path: str | pathlib.Path, text: str) -> Robot:

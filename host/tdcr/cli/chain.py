@@ -107,7 +107,7 @@ def run_init(args: argparse.Namespace) -> int:
 def run_list(args: argparse.Namespace) -> int:
     robot = targets.load(args)
     print(f"{robot.name} ({robot.source}): {len(robot.segments)} segment(s), {robot.actuator_count} actuators")
-    for k, seg in enumerate(robot.segments):
+    for k, seg in enumerate(robot.nominal_segments):
         config = robot.controller_of(k)
         angles = ", ".join(f"{math.degrees(a):g}" for a in seg.tendon_angles)
         channels = config.segments.index(k) * 3
@@ -115,7 +115,20 @@ def run_list(args: argparse.Namespace) -> int:
               f"{seg.sections} sections, tendons at {angles} deg; controller {config.index} channels "
               f"{channels + 1}-{channels + seg.tendon_count} "
               f"({config.connection or 'the sim'})")
+        if robot.calibration is not None:
+            cal = robot.segments[k]
+            print(f"    calibrated ({robot.calibration.model or 'calibration'}, host only): length "
+                  f"{cal.length:.5g} m, tendon radius {cal.tendon_radius:.4g} m, tendons at "
+                  + ", ".join(f"{math.degrees(a):.4g}" for a in cal.tendon_angles) + " deg")
     return 0
+
+
+def _drop_calibration(doc: tomlkit.TOMLDocument, path: pathlib.Path) -> None:
+    """A calibration fitted to one chain does not describe another: remove it, and say so."""
+    if "calibration" in doc:
+        del doc["calibration"]
+        print(f"{path}: removed its [calibration] (fitted to the chain before this change): record the "
+              f"robot again and run `tdcr calibrate fit`")
 
 
 def run_add(args: argparse.Namespace) -> int:
@@ -139,6 +152,7 @@ def run_add(args: argparse.Namespace) -> int:
         values["tendon_angles_deg"] = [_tidy((a - turn) % 360.0) for a in angles]
     new = len(segments)
     segments.append(_table(values, f"segment {new}, added by `tdcr chain add`"))
+    _drop_calibration(doc, path)
     if "controllers" in doc or args.connect:
         if "controllers" not in doc:
             # The file relied on the default layout: write it out, then add the new board.
@@ -175,6 +189,7 @@ def run_remove(args: argparse.Namespace) -> int:
     if tip == 0:
         raise UsageError("a robot needs at least one segment")
     del segments[tip]
+    _drop_calibration(doc, path)
     if "controllers" in doc:
         boards = doc["controllers"]
         for i in range(len(boards) - 1, -1, -1):
@@ -207,7 +222,7 @@ def _check_reports(robot: Robot, config, found: inventory.FoundController) -> li
         k = info.segment
         if k not in config.segments:
             continue
-        seg = robot.segments[k]
+        seg = robot.nominal_segments[k]  # what flash gave the board; a [calibration] is the host's
         expected = {"length": seg.length, "tendon radius": seg.tendon_radius}
         reported = {"length": info.length, "tendon radius": info.tendon_radius}
         for what, value in expected.items():

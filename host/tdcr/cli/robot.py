@@ -169,8 +169,10 @@ def _connect(args, sync_clocks: bool = True):
 
 
 def _check_robot_matches(robot, link) -> None:
-    """The robot file and the controllers must describe the same segments, or IK drives the wrong cables."""
-    for k, seg in enumerate(robot.segments):
+    """The robot file and the controllers must describe the same segments, or IK drives the wrong cables.
+    Compared are the file's [[segments]] as written, what `tdcr flash` gave the boards: a
+    [calibration] refines the host's model only (docs/robot.md)."""
+    for k, seg in enumerate(robot.nominal_segments):
         info = link.segments.get(k)
         if info is None:
             raise LinkError(f"{robot.source}: segment {k} has no controller on the link (segments there: "
