@@ -458,15 +458,18 @@ class _Reader:
             if not isinstance(table, dict):
                 raise self.fail("[calibration] ", "segments", "an array of tables [[calibration.segments]]", table)
             cal = self.table(table, _CALIBRATED_SEGMENT_KEYS, where)
-            if seg.extensible and "length" in cal:
-                raise self.fail(where, "length", "no calibrated length for an extensible segment "
-                                "(its length is a joint)", cal["length"])
+            if seg.extensible:
+                # The tendon mechanics holds each segment at its length; an extensible one's
+                # length is a joint, which it does not model.
+                raise self.fail("[calibration] ", "segments", "inextensible segments only (calibrating "
+                                f"extensible segments is not supported; [[segments]] {k + 1} is extensible)",
+                                "a calibration of an extensible segment")
             length = cal.get("length", seg.length)
             radius = cal.get("tendon_radius", seg.tendon_radius)
             if radius >= 1.0 / seg.max_curvature:
                 raise self.fail(where, "tendon_radius", f"a radius below 1/max_curvature = "
                                 f"{1.0 / seg.max_curvature:.6g} m", radius)
-            if seg.sections > 0 and not seg.extensible and seg.max_curvature * length >= seg.sections * math.pi:
+            if seg.sections > 0 and seg.max_curvature * length >= seg.sections * math.pi:
                 raise self.fail(where, "length", f"a length below sections * pi / max_curvature = "
                                 f"{seg.sections * math.pi / seg.max_curvature:.6g} m", length)
             angles = cal.get("tendon_angles_deg", seg.tendon_angles)
@@ -481,11 +484,8 @@ class _Reader:
             offsets.extend(own_offsets)
             stretch.append(cal.get("tendon_stretch", 0.0))
             stiffness.append(cal.get("bending_stiffness", 1.0))
-            if seg.extensible:
-                calibrated.append(replace(seg, tendon_radius=radius, tendon_angles=angles))
-            else:
-                calibrated.append(replace(seg, length=length, length_min=length, length_max=length,
-                                          tendon_radius=radius, tendon_angles=angles))
+            calibrated.append(replace(seg, length=length, length_min=length, length_max=length,
+                                      tendon_radius=radius, tendon_angles=angles))
         rotation = tuple(math.radians(a) for a in values.get("frame_rotation_deg", (0.0, 0.0, 0.0)))
         return tuple(calibrated), Calibration(
             tendon_offsets=tuple(offsets), tendon_stretch=tuple(stretch), bending_stiffness=tuple(stiffness),

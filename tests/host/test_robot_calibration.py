@@ -68,13 +68,14 @@ def test_calibration_errors_name_the_table_and_key(old, new, expected):
     assert "calibration" in str(info.value)
 
 
-def test_no_calibrated_length_for_an_extensible_segment():
+def test_no_calibration_of_an_extensible_segment():
     text = builtin_robot_text("prototype").replace("extensible = false", "extensible = true\nlength_min = 0.2\n"
                                                                             "length_max = 0.24")
     assert "extensible = true" in text
-    with pytest.raises(RobotFileError, match="no calibrated length for an extensible segment"):
+    with pytest.raises(RobotFileError, match="inextensible segments only"):
         parse_robot(text + CALIBRATION, "cal.toml")
-    parse_robot(text + CALIBRATION.replace("length = 0.2185\n", ""), "cal.toml")
+    with pytest.raises(RobotFileError, match="inextensible segments only"):
+        parse_robot(text + CALIBRATION.replace("length = 0.2185\n", ""), "cal.toml")
 
 
 def test_written_calibration_reads_back_and_keeps_the_file(tmp_path):

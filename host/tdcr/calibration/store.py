@@ -89,10 +89,9 @@ def with_calibration(text: str, robot: Robot, header: list[str] = (), sigma: dic
         def note(key: str, text: str) -> None:
             entry[key].comment(text)
 
-        if not seg.extensible:
-            entry.add("length", _round(seg.length))
-            note("length", _plus_minus(sigma, f"segment {k} length", 1e3, "mm", "m, ")
-                 + f" (nominal {nominal.length:g})")
+        entry.add("length", _round(seg.length))  # calibrated robots are inextensible (robot.py)
+        note("length", _plus_minus(sigma, f"segment {k} length", 1e3, "mm", "m, ")
+             + f" (nominal {nominal.length:g})")
         entry.add("tendon_radius", _round(seg.tendon_radius))
         note("tendon_radius", _plus_minus(sigma, f"segment {k} tendon radius", 1e3, "mm", "m, ", 3)
              + f" (nominal {nominal.tendon_radius:g})")
