@@ -10,11 +10,12 @@ TendonMechanics), so what is fitted is what FK, IK and motion use.
 
 Parameters and their priors (the fit pulls each toward its nominal value with weight 1/prior^2,
 so a direction the data cannot see stays nominal instead of wandering): the frame (no physical
-nominal: it starts from a Kabsch fit of the nominal model and has a weak prior), per segment its
-length (ruler-measured: 2 %), tendon radius (10 %) and the angle of its tendon set (5 deg; not
-for segment 0, whose rotation about z is the frame's), per tendon its offset, and the optional
-terms of a candidate model: the cables' stretch ratio and the bending stiffness per segment, the
-tracked point's offset from the tip.
+nominal: it starts from a Kabsch fit of the nominal model; 0.3 rad, 20 % of the length), per
+segment its length (ruler-measured: 2 %), tendon radius (10 %) and the angle of its tendon set
+(5 deg; not for segment 0, whose rotation about z is the frame's), per tendon its offset (a
+quarter of the tendon radius), and the optional terms of a candidate model (TERMS): the cables'
+stretch ratio per segment (0.5), each tendon's own angle (5 deg), the tracked point's offset from
+the tip (twice the radius), the bending stiffness per segment (a factor e).
 """
 
 from __future__ import annotations
