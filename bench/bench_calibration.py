@@ -79,7 +79,7 @@ def main() -> int:
     timing = Table(title=f"tdcr calibrate fit, {auto['samples']} rows of ftdcr_v4 (shared machine: CPU is the steadier number)")
     for column in ("run", "wall (s)", "CPU (s)", "target", "met"):
         timing.add_column(column, justify="right")
-    timing.add_row("auto: 5 candidates x 4 folds + fit", f"{auto_wall:.1f}", f"{auto_cpu:.1f}",
+    timing.add_row(f"auto: {len(auto['candidates'])} candidates x 4 folds + fit", f"{auto_wall:.1f}", f"{auto_cpu:.1f}",
                    f"<= {TARGET_SECONDS:.0f} s", "yes" if auto_wall <= TARGET_SECONDS else "[red]NO[/red]")
     timing.add_row(f"--model {auto['model']}", f"{one_wall:.1f}", f"{one_cpu:.1f}", "", "")
     timing.add_row("ratio auto / one model", f"{auto_wall / one_wall:.1f}x", f"{auto_cpu / one_cpu:.1f}x", "", "")

@@ -273,14 +273,19 @@ def choose(validations: list[CrossValidation]) -> CrossValidation:
 
 
 def calibrate(robot: Robot, data: Dataset, candidates: tuple[ModelSpec, ...] = CANDIDATES) -> Calibration:
-    """Cross-validate every candidate (when there are several, simplest first), fit the chosen
-    one on all data."""
+    """Cross-validate the candidates (when there are several), simplest first, fit the chosen one
+    on all data. Each candidate adds terms to the one before, so the ladder stops at the first
+    that predicts held-out motions worse than the best so far: what it adds does not generalize,
+    and the richer ones after it carry the same."""
     started = time.perf_counter()
     validations = []
     spec = candidates[0]
     if len(candidates) > 1:
         groups = folds(data)
-        validations = [cross_validate(robot, data, candidate, groups) for candidate in candidates]
+        for candidate in candidates:
+            validations.append(cross_validate(robot, data, candidate, groups))
+            if len(validations) > 1 and validations[-1].mean > min(v.mean for v in validations[:-1]):
+                break
         spec = choose(validations).spec
     result = fit(robot, data, spec)
     return Calibration(result, validations, data, time.perf_counter() - started)
