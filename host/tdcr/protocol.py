@@ -1,9 +1,11 @@
 """The tdcr MAVLink dialect on the host: loads the generated module, its hash, frame encode/decode helpers.
 
-The Python code is generated from protocol/tdcr.xml into the build folder (never committed) and
-loaded with importlib; load_dialect() runs the generator first when the XML or the generator
-changed. Enum constants and DIALECT_HASH are module attributes resolved on first use, e.g.
-`protocol.TDCR_FAULT_ENCODER_STALL`, so importing this module never generates anything.
+In a checkout the Python code is generated from protocol/tdcr.xml into the build folder (never
+committed) and loaded with importlib; load_dialect() runs the generator first when the XML or the
+generator changed. An installed wheel has no generator: its build step (host/setup.py) generated
+the module into the package, and that one is loaded. Enum constants and DIALECT_HASH are module
+attributes resolved on first use, e.g. `protocol.TDCR_FAULT_ENCODER_STALL`, so importing this
+module never generates anything.
 """
 
 import importlib.util
@@ -13,10 +15,12 @@ import threading
 import zlib
 from pathlib import Path
 
+from tdcr import checkout
 from tdcr.errors import TdcrError
 
-REPO = Path(__file__).resolve().parents[2]
-GENERATOR = REPO / "protocol" / "generate.py"
+REPO = checkout.root()  # None in an installed wheel
+GENERATOR = REPO / "protocol" / "generate.py" if REPO is not None else None
+PACKAGED_MODULE = checkout.packaged("tdcr.py")  # the wheel's copy, generated when it was built
 MODULE_NAME = "pymavlink.dialects.v20.tdcr"  # where mavutil looks for dialect "tdcr"
 
 # Ids the host uses on the link (design.md section 3): the host is a ground station, controller
@@ -35,8 +39,30 @@ class DialectError(TdcrError):
 
 
 def build_dir():
-    """The generator's output folder: $TDCR_BUILD_DIR, else build/mavlink in the repository."""
-    return Path(os.environ.get("TDCR_BUILD_DIR") or REPO / "build" / "mavlink")
+    """The generator's output folder: $TDCR_BUILD_DIR, else build/mavlink in the checkout (None
+    in an installed wheel without TDCR_BUILD_DIR)."""
+    override = os.environ.get("TDCR_BUILD_DIR")
+    if override:
+        return Path(override)
+    return REPO / "build" / "mavlink" if REPO is not None else None
+
+
+def dialect_path(generate=True):
+    """The generated module's file: the checkout's build folder (generated first when stale and
+    generate=True), $TDCR_BUILD_DIR's, else the copy packaged in the wheel."""
+    out = build_dir()
+    if out is None:
+        if not PACKAGED_MODULE.is_file():
+            raise DialectError(f"{PACKAGED_MODULE} does not exist: this tdcr was installed without the build "
+                               f"step that generates its dialect; build the wheel from a checkout with "
+                               f"`pip wheel host/` and install that")
+        return PACKAGED_MODULE
+    if generate and GENERATOR is not None and GENERATOR.is_file():
+        _run_generator(out)
+    path = out / "python" / "tdcr.py"
+    if not path.is_file():
+        raise DialectError(f"{path} does not exist: run `make protocol` (python protocol/generate.py)")
+    return path
 
 
 def _run_generator(out):
@@ -56,19 +82,14 @@ def _run_generator(out):
 def load_dialect(generate=True):
     """The generated pymavlink module of the tdcr dialect (cached per process).
 
-    generate=False (or no protocol/generate.py, as in an installed package) loads whatever the
-    build folder holds, without checking it against the XML.
+    generate=False loads whatever the build folder holds, without checking it against the XML;
+    an installed wheel loads the module generated into it when it was built.
     """
     global _dialect
     with _lock:
         if _dialect is not None:
             return _dialect
-        out = build_dir()
-        if generate and GENERATOR.is_file():
-            _run_generator(out)
-        path = out / "python" / "tdcr.py"
-        if not path.is_file():
-            raise DialectError(f"{path} does not exist: run `make protocol` (python protocol/generate.py)")
+        path = dialect_path(generate)
         spec = importlib.util.spec_from_file_location(MODULE_NAME, path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)

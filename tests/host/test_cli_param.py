@@ -44,8 +44,16 @@ def test_list_get_set_by_name_and_segment(capsys, two_boards):
 def test_refusals_and_ambiguity_are_one_line_errors(capsys, two_boards):
     first, second = two_boards
     conn = _connect(first, second)
+    # Outside the documented range: refused before any board is asked.
     code, _, err = _run(capsys, "param", "set", "WDG_TIMEOUT_MS", "1e9", "--segment", "0", *conn)
-    assert code == 3 and "WDG_TIMEOUT_MS = 1000000000.0 was not taken; the controller keeps 200" in err
+    assert code == 2 and "WDG_TIMEOUT_MS takes 20..10000: 1e+09 is outside" in err and "nothing was set" in err
+    code, _, err = _run(capsys, "param", "set", "SEG1_SECTIONS", "2.5", "--segment", "0", *conn)
+    assert code == 2 and "SEG1_SECTIONS is an integer parameter: 2.5 is not an integer" in err
+    assert first.set_log == [] and second.set_log == []
+    # Inside it, but a board whose firmware keeps a narrower range refuses: the board has the last word.
+    first.table["WDG_TIMEOUT_MS"] = (first.table["WDG_TIMEOUT_MS"][0], 20.0, 1000.0)
+    code, _, err = _run(capsys, "param", "set", "WDG_TIMEOUT_MS", "5000", "--segment", "0", *conn)
+    assert code == 3 and "WDG_TIMEOUT_MS = 5000 was not taken; the controller keeps 200" in err
     code, _, err = _run(capsys, "param", "set", "WDG_TIMEOUT_MS", "--segment", "0", *conn)
     assert code == 2 and "NAME VALUE pairs" in err
     code, _, err = _run(capsys, "param", "list", *conn)

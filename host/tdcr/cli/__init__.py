@@ -24,11 +24,35 @@ COMMAND_MODULES = [
 ]
 
 
+def version_text() -> str:
+    """The package version and the dialect hash it speaks (what a controller must report)."""
+    from tdcr import __version__, protocol
+
+    return f"tdcr {__version__} (dialect 0x{protocol.dialect_hash():08x})"
+
+
+class _VersionAction(argparse.Action):
+    """--version, computed when asked: the dialect is loaded only then."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS,
+                         help="print the version and the dialect hash, then exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        try:
+            text = version_text()
+        except TdcrError as exc:
+            parser.exit(1, f"tdcr: error: {exc}\n")
+        print(text)
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tdcr",
         description="Tendon-driven continuum robot tool: kinematics, SITL, motion, flashing.",
     )
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)

@@ -1,4 +1,4 @@
-"""`tdcr param list|get|set|save|load|diff`: one controller's parameters by name, with backup files and restore."""
+"""`tdcr param list|get|set|save|load|diff|describe`: one controller's parameters by name, with backup files and restore."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import datetime
 import math
 import pathlib
 
-from tdcr import inventory, provision
+from tdcr import inventory, paramtable, provision
 from tdcr.cli import targets
 from tdcr.errors import ParamError, UsageError
 from tdcr.link import Param
@@ -41,6 +41,11 @@ def register(subparsers) -> None:
     load.add_argument("--save", action="store_true", help="store them in flash afterwards")
     diff = action("diff", "compare with a backup file, or with what the robot file asks (no FILE)", run_diff)
     diff.add_argument("file", nargs="?")
+    describe = sub.add_parser("describe", help="what parameters mean: type, default, range, flags (the "
+                              "firmware's table; no board needed)")
+    describe.add_argument("names", nargs="*", metavar="NAME",
+                          help="names or shell patterns such as PID_* (default: every parameter)")
+    describe.set_defaults(func=run_describe)
 
 
 def _target(args: argparse.Namespace):
@@ -90,6 +95,7 @@ def run_set(args: argparse.Namespace) -> int:
     if len(args.pairs) % 2:
         raise UsageError("param set takes NAME VALUE pairs")
     pairs = [(args.pairs[i], _number(args.pairs[i + 1])) for i in range(0, len(args.pairs), 2)]
+    check_documented(pairs)
     found, controller = _target(args)
     with found:
         params = controller.params()
@@ -97,6 +103,30 @@ def run_set(args: argparse.Namespace) -> int:
             param = params.set(name, value)
             print(f"{name:<16} {_show(param)}")
     print("set in RAM only: `tdcr param save` stores them in flash")
+    return 0
+
+
+def check_documented(pairs: list[tuple[str, float | int]]) -> None:
+    """Refuse, before any board is asked, a value outside the documented range of its parameter
+    (names the table does not have are left to the board to answer)."""
+    for name, value in pairs:
+        doc = paramtable.lookup(name)
+        reason = doc.refusal(value) if doc is not None else None
+        if reason:
+            raise UsageError(f"{reason} (`tdcr param describe {name}`); nothing was set")
+
+
+def run_describe(args: argparse.Namespace) -> int:
+    rows = [("NAME", "TYPE", "DEFAULT", "RANGE", "FLAGS", "MEANING")]
+    for doc in paramtable.select(args.names):
+        flags = " ".join(paramtable.FLAG_LETTERS[f] for f in doc.flags) or "-"
+        rows.append((doc.name, doc.type, doc.show(doc.default), doc.range_text, flags, doc.meaning))
+    widths = [max(len(row[i]) for row in rows) for i in range(5)]
+    for row in rows:
+        print("  ".join(cell.ljust(width) for cell, width in zip(row[:5], widths)) + "  " + row[5])
+    used = sorted({flag for doc in paramtable.select(args.names) for flag in doc.flags})
+    if used:
+        print("flags: " + "; ".join(f"{paramtable.FLAG_LETTERS[f]} {paramtable.FLAG_HELP[f]}" for f in used))
     return 0
 
 
