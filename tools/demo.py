@@ -6,6 +6,8 @@ Part 1, the seed's 1-segment prototype: planar bend (phi = 0, s = 0.22 m) with k
 each run recorded, the RMSE of the seed's Eq. 8 printed beside the seed's Table 2, a plot like
 its Fig. 9 written. Part 2, the 2-segment extended design: a 3D tip path through inverse
 kinematics, recorded and validated the same way. SITL is stopped at the end, also on failure.
+The demo's sim keeps its state (flash files, logs) in out/demo/sim, not in the user's sim folder,
+so it leaves nothing behind that a later `tdcr sim start` would find (docs/quickstart.md).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import time
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 OUT = REPO / "out" / "demo"
+SIM_STATE = OUT / "sim"
 TDCR = [sys.executable, "-m", "tdcr"]
 
 # The sim runs this many times faster than real time so the demo stays short; every speed limit
@@ -33,7 +36,7 @@ SEED_TABLE_2_RMSE_M = (0.0156, 0.0352, 0.0016)  # the seed's three tests, in m
 
 def run(*args: str, capture: bool = False) -> str:
     print(f"$ tdcr {' '.join(shlex.quote(a) for a in args)}", flush=True)
-    result = subprocess.run([*TDCR, *args], cwd=REPO, text=True,
+    result = subprocess.run([*TDCR, *args], cwd=REPO, text=True, env={**os.environ, "TDCR_SIM_DIR": str(SIM_STATE)},
                             stdout=subprocess.PIPE if capture else None)
     if result.returncode != 0:
         raise SystemExit(f"demo: `tdcr {' '.join(args)}` failed with exit code {result.returncode}")

@@ -14,9 +14,9 @@ import subprocess
 import sys
 import time
 
+from tdcr import checkout
 from tdcr.errors import TdcrError
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
 SIM_ENV = "sim"
 FIRST_PORT = 14561  # one UDP port per controller, counting up; ports in use are skipped
 CAN_CHANNEL = "vcan0"  # the bus simulator serves any channel name; this one reads like Linux's
@@ -78,6 +78,7 @@ class SimState:
     time_scale: float
     controllers: tuple[SimController, ...]
     bus: SimBus | None = None  # the CAN bus simulator, None on UDP
+    binary: str = ""  # the sim firmware the controllers run (how `stop` knows their processes)
 
     @property
     def connections(self) -> list[str]:
@@ -97,41 +98,61 @@ def can_connection(port: int, node: int, channel: str = CAN_CHANNEL) -> str:
 def state_dir() -> pathlib.Path:
     """Where the running sim is recorded and the controllers' flash files live.
 
-    TDCR_SIM_DIR overrides it (tests use their own); the default is per checkout, so the
-    commands of one checkout find its sim and never another's.
+    TDCR_SIM_DIR overrides it (tests and `make demo` use their own). The default is per user,
+    $XDG_STATE_HOME/tdcr/sim (~/.local/state/tdcr/sim), so that every tdcr of the user, a
+    checkout's or one installed from the wheel, finds the sim the other started.
     """
-    return pathlib.Path(os.environ.get("TDCR_SIM_DIR", REPO / "build" / "sim"))
+    override = os.environ.get("TDCR_SIM_DIR")
+    if override:
+        return pathlib.Path(override)
+    xdg = os.environ.get("XDG_STATE_HOME", "")
+    base = pathlib.Path(xdg) if os.path.isabs(xdg) else pathlib.Path.home() / ".local" / "state"  # the XDG
+    return base / "tdcr" / "sim"  # spec: a relative XDG_STATE_HOME is invalid and ignored
 
 
 def _state_file() -> pathlib.Path:
     return state_dir() / "state.json"
 
 
-def sim_binary() -> pathlib.Path:
-    """The sim firmware program, built by `pio run -e sim` (TDCR_SIM_BINARY overrides)."""
-    override = os.environ.get("TDCR_SIM_BINARY")
-    return pathlib.Path(override) if override else REPO / ".pio" / "build" / SIM_ENV / "program"
+NO_BINARY = ("this tdcr runs without a checkout, so it cannot build the sim firmware: give a built one "
+             "with `tdcr sim start --binary PATH` or TDCR_SIM_BINARY=PATH (a checkout's `make sim` builds "
+             "it as .pio/build/sim/program)")
 
 
-def build_sim_binary() -> pathlib.Path:
-    """Build the sim firmware with PlatformIO through the offline core, as `make sim` does."""
-    if os.environ.get("TDCR_SIM_BINARY"):
-        return sim_binary()
+def sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path | None:
+    """The sim firmware program: `binary` if given, else $TDCR_SIM_BINARY, else the checkout's
+    `pio run -e sim` output; None without any of them (an installed tdcr)."""
+    explicit = binary or os.environ.get("TDCR_SIM_BINARY")
+    if explicit:
+        return pathlib.Path(explicit)
+    root = checkout.root()
+    return root / ".pio" / "build" / SIM_ENV / "program" if root is not None else None
+
+
+def build_sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path:
+    """The sim firmware to run: a given one as it is, else built from the checkout with
+    PlatformIO through the offline core, as `make sim` does."""
+    given = sim_binary(binary)
+    root = checkout.root()
+    if binary or os.environ.get("TDCR_SIM_BINARY"):
+        return given
+    if root is None:
+        raise SimError(NO_BINARY)
     python = sys.executable
     pio = pathlib.Path(python).with_name("pio")
     env = dict(os.environ)
     if os.environ.get("PIO_ONLINE") != "1":
-        env.setdefault("PLATFORMIO_CORE_DIR", str(REPO / ".pio-core"))
-        prep = subprocess.run([python, str(REPO / "tools" / "pio_offline.py")], env=env)
+        env.setdefault("PLATFORMIO_CORE_DIR", str(root / ".pio-core"))
+        prep = subprocess.run([python, str(root / "tools" / "pio_offline.py")], env=env)
         if prep.returncode != 0:
             raise SimError("preparing the offline PlatformIO core failed (see above)")
     result = subprocess.run(
-        [str(pio), "run", "-s", "-e", SIM_ENV, "-d", str(REPO)],
+        [str(pio), "run", "-s", "-e", SIM_ENV, "-d", str(root)],
         env=env, capture_output=True, text=True,
     )
     if result.returncode != 0:
         raise SimError(f"building the sim firmware failed:\n{result.stdout}{result.stderr}")
-    return sim_binary()
+    return given
 
 
 def read_state() -> SimState | None:
@@ -145,7 +166,7 @@ def read_state() -> SimState | None:
             SimController(**{**c, "segments": tuple(c["segments"])}) for c in data["controllers"]
         )
         bus = SimBus(**data["bus"]) if data.get("bus") else None
-        return SimState(data["robot"], float(data["time_scale"]), controllers, bus)
+        return SimState(data["robot"], float(data["time_scale"]), controllers, bus, str(data.get("binary", "")))
     except (ValueError, KeyError, TypeError) as exc:
         raise SimError(f"{path} is not a sim state file ({exc}); delete it and start again")
 
@@ -241,13 +262,15 @@ def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
 def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
           fresh: bool = False, first_port: int = FIRST_PORT, extra_args: tuple[str, ...] = (),
           timeout_s: float = 10.0, assign: bool = True, bus: str = "udp",
-          can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0) -> SimState:
+          can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0,
+          binary: str | os.PathLike | None = None) -> SimState:
     """Start one sim controller per controller of the robot and wait until each answers.
 
     bus="udp": each controller on its own UDP port. bus="can": a bus simulator (tdcr.can.busim,
     at CAN_BITRATE x time_scale, so the bus load is what the real bus would carry) with every
     controller on it, waiting until each announces its unique id; can_drop_rate and
-    can_corrupt_rate inject faults per received frame (seeded with `seed`).
+    can_corrupt_rate inject faults per received frame (seeded with `seed`). binary: the sim
+    firmware to run (default: $TDCR_SIM_BINARY, else built from the checkout).
 
     Flash files persist in the state folder, so identities and saved parameters survive a
     stop/start like a power cycle; fresh=True deletes them first (factory-fresh boards).
@@ -263,9 +286,14 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
     if existing is not None and (any(_alive(c.pid) for c in existing.controllers)
                                  or (existing.bus is not None and _alive(existing.bus.pid))):
         raise SimError("a sim is already running (see `tdcr sim status`); stop it with `tdcr sim stop`")
-    binary = build_sim_binary()
+    binary = build_sim_binary(binary)
     if not binary.is_file():
-        raise SimError(f"sim firmware {binary} is missing; build it with `make sim`")
+        raise SimError(f"sim firmware {binary} does not exist: build it with `make sim` in a checkout "
+                       f"(.pio/build/sim/program)")
+    if not os.access(binary, os.X_OK):
+        raise SimError(f"sim firmware {binary} is not executable (chmod +x it, or give the built "
+                       f".pio/build/sim/program)")
+    binary = binary.resolve()
     folder = state_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -292,7 +320,7 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
                                     stdin=subprocess.DEVNULL, start_new_session=True)
         _run_as_hardware(proc.pid)
         controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log), bus))
-    state = SimState(robot_label, time_scale, tuple(controllers), sim_bus)
+    state = SimState(robot_label, time_scale, tuple(controllers), sim_bus, str(binary))
     _write_state(state)
     if sim_bus is not None:
         state = _wait_on_bus(state, timeout_s)
@@ -400,13 +428,15 @@ def _write_state(state: SimState) -> None:
     tmp.replace(_state_file())
 
 
-def _is_sim_process(pid: int) -> bool:
+def _is_sim_process(pid: int, binary: str) -> bool:
     """Guard against signalling an unrelated process that reused a recorded pid."""
     try:
         cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0]
     except OSError:
         return False
-    return pathlib.Path(cmdline.decode(errors="replace")).name == sim_binary().name
+    # A state file from before binaries were recorded: the checkout's build is named "program".
+    name = pathlib.Path(binary).name if binary else "program"
+    return pathlib.Path(cmdline.decode(errors="replace")).name == name
 
 
 def _is_bus_process(pid: int) -> bool:
@@ -432,7 +462,7 @@ def stop(timeout_s: float = 5.0) -> list[SimController]:
         return []
     stopped = []
     for c in state.controllers:
-        if _alive(c.pid) and _is_sim_process(c.pid):
+        if _alive(c.pid) and _is_sim_process(c.pid, state.binary):
             os.kill(c.pid, signal.SIGTERM)
             stopped.append(c)
     _wait_or_kill([c.pid for c in stopped], timeout_s)

@@ -24,8 +24,9 @@ def sim_binary() -> pathlib.Path:
     return sim.build_sim_binary()
 
 
-@pytest.fixture
+@pytest.fixture(autouse=True)
 def sim_dir(tmp_path, monkeypatch) -> pathlib.Path:
+    """Each test's own sim state folder: never the user's (~/.local/state/tdcr/sim), never another test's."""
     folder = tmp_path / "sim"
     monkeypatch.setenv("TDCR_SIM_DIR", str(folder))
     return folder
@@ -56,7 +57,8 @@ def pytest_runtest_makereport(item, call):
     """A failed system test shows what the sim boards logged (every STATUSTEXT they posted, also
     those a lossy link lost on the way to the host)."""
     report = yield
-    folder = item.funcargs.get("sim_dir") if hasattr(item, "funcargs") else None
+    # The folder the test's sim ran in: its sim_dir, or the default one a test chose instead.
+    folder = sim.state_dir() if "sim_dir" in getattr(item, "funcargs", {}) else None
     if report.failed and folder is not None and pathlib.Path(folder).is_dir():
         for log in sorted(pathlib.Path(folder).glob("*.log")):
             lines = log.read_text(errors="replace").splitlines()

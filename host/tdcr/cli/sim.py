@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import pathlib
 
 from tdcr import robot as robot_description
 from tdcr import sim
@@ -31,21 +32,33 @@ def register(subparsers) -> None:
                        help="--bus can: chance that a node misses a frame (fault injection)")
     start.add_argument("--noise", type=float, default=0.0, help="encoder count jitter, counts p-p")
     start.add_argument("--backlash", type=float, default=0.0, help="actuator backlash, mm")
+    start.add_argument("--binary", metavar="PATH",
+                       help="the sim firmware to run, built elsewhere (default: $TDCR_SIM_BINARY, else "
+                            "built from this checkout; an installed tdcr needs one of the two)")
     start.set_defaults(func=run_start)
 
-    stop = sub.add_parser("stop", help="stop every sim controller this checkout started")
+    stop = sub.add_parser("stop", help="stop every sim controller of the running sim")
     stop.set_defaults(func=run_stop)
 
     status = sub.add_parser("status", help="list the sim controllers and whether they run")
     status.set_defaults(func=run_status)
 
 
+def _label(given: str | None, robot) -> str:
+    """What the state file records as the sim's robot: a file by its absolute path, since every
+    later command finds the sim's state from any folder; a built-in robot by its name."""
+    if given and pathlib.Path(given).is_file():
+        return str(pathlib.Path(given).resolve())
+    return given or robot.name
+
+
 def run_start(args: argparse.Namespace) -> int:
     robot = robot_description.load_robot(args.robot)
     extra = ("--noise", repr(args.noise), "--backlash", repr(args.backlash))
-    state = sim.start(robot, args.robot or robot.name, time_scale=args.time_scale,
+    state = sim.start(robot, _label(args.robot, robot), time_scale=args.time_scale,
                       seed=args.seed, fresh=args.fresh, first_port=args.port, extra_args=extra,
-                      assign=not args.unassigned, bus=args.bus, can_drop_rate=args.can_drop_rate)
+                      assign=not args.unassigned, bus=args.bus, can_drop_rate=args.can_drop_rate,
+                      binary=args.binary)
     print(f"sim running for robot {state.robot} at time scale {state.time_scale:g}:")
     if state.bus is not None:
         print(f"  CAN bus simulator: {state.bus.connection} (log {state.bus.log})")
