@@ -1,8 +1,10 @@
 """Provisioning: the identity, geometry and cable-mapping parameters a controller needs, set, verified and saved.
 
-One function, provision(), used by `tdcr flash`, `tdcr chain verify` (through differences())
-and the sim launcher. The values come from the robot description only (docs/robot.md says
-which and why), in the firmware's units: mm, mm/s, degrees.
+provision() gives one controller its parameters (used by the sim launcher, and by `tdcr chain
+verify` through differences()); provision_board() finds the board on a connection first and
+reboots it when its new controller index needs that (`tdcr provision`, and `tdcr flash` after
+uploading). The values come from the robot description only (docs/robot.md says which and why),
+in the firmware's units: mm, mm/s, degrees.
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ import math
 import struct
 from dataclasses import dataclass
 
-from tdcr.errors import ParamError, RobotFileError
+from typing import Callable
+
+from tdcr.errors import LinkError, ParamError, RobotFileError, TdcrError
 from tdcr.link import Param, ParamClient
 from tdcr.robot import TENDONS_PER_CONTROLLER_SEGMENT, ControllerConfig, Robot
 
@@ -184,3 +188,89 @@ def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int,
         # Even with nothing changed: values set earlier without a save would be lost at reboot.
         params.save()
     return Report(config.index, config.segments, tuple(changes), len(wanted), save)
+
+
+# -- a board on a connection -------------------------------------------------------------------
+
+MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN = 246
+
+
+class ProvisionError(TdcrError):
+    """The board found is not one this host can give an identity (another dialect, no answer after a reboot)."""
+
+
+def _board_on(found, config: ControllerConfig):
+    """The board to provision on a link: the only one there, else the unassigned one or ours."""
+    boards = found.controllers
+    if len(boards) > 1:
+        boards = [c for c in boards if c.unassigned or c.index is None] or \
+                 [c for c in boards if c.index == config.index]
+    if not boards:
+        raise LinkError(f"no heartbeat on {', '.join(c.connection for c in found.channels)}: is the board "
+                        f"powered and is this its MAVLink port?")
+    if len(boards) > 1:
+        raise LinkError(f"{len(boards)} candidate boards answer ({', '.join(c.label for c in boards)}): "
+                        f"connect only the board to provision")
+    board = boards[0]
+    if board.identity_error:
+        raise LinkError(board.identity_error)
+    return board
+
+
+def provision_board(connection: str, robot: Robot, config: ControllerConfig, timeout: float,
+                    allow_reboot: bool, dry_run: bool = False,
+                    say: Callable[[str], None] = print) -> Report:
+    """Find the one board to provision on `connection` and give it controller `config`'s
+    parameters (provision()); with allow_reboot, reboot it once when CTRL_INDEX or ACT_COUNT
+    changed and check that it answers under its new identity. `say` gets each line of progress."""
+    from tdcr import inventory  # the survey's link stack; the parameter maths above needs none of it
+
+    with inventory.survey([connection], timeout=timeout) as found:
+        board = _board_on(found, config)
+        if board.dialect_ok is False:
+            raise ProvisionError(f"{board.label} speaks another dialect: it runs firmware built from another "
+                                 f"protocol/tdcr.xml; flash it with this version (`tdcr flash --segment "
+                                 f"{config.segments[0]}`)")
+        info = board.segments[0]
+        say(f"found {board.label}: {'unassigned' if board.unassigned else 'segments ' + ','.join(map(str, board.segment_numbers))}, "
+            f"board {info.board}, firmware {info.firmware_version_text}")
+        report = provision(board.params(), robot, config, dry_run=dry_run)
+        for line in report.lines():
+            say(line)
+        if report.reboot_needed and allow_reboot and not dry_run:
+            board.commands().send(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, [1])
+            say(f"rebooted it so that {', '.join(report.reboot_needed)} take effect")
+    if report.reboot_needed and allow_reboot and not dry_run:
+        with inventory.survey([connection], timeout=timeout) as found:
+            mine = found.of_index(config.index)
+            if len(mine) != 1 or mine[0].segment_numbers != config.segments:
+                raise ProvisionError(f"after the reboot controller {config.index} does not answer on {connection} "
+                                     f"with segments {config.segments}; run `tdcr scan --connect {connection}`")
+    return report
+
+
+def connection_on_can_bus(bus: str, say: Callable[[str], None] = print) -> str:
+    """The connection of the one board to provision on a CAN bus (node=all): the one without a
+    node id, which gets the lowest free one (kept in its flash) so it can be provisioned over
+    MAVLink; on a bus of one board, that board."""
+    from tdcr.can import framing, nodes  # python-can only for CAN
+
+    handle = nodes.open_bus(bus)
+    try:
+        found = nodes.scan(handle)
+    finally:
+        handle.close()
+    fresh = [uid for uid, node in found.items() if node == framing.NODE_UNASSIGNED]
+    if len(fresh) > 1:
+        raise ProvisionError(f"{len(fresh)} boards without a CAN node id on {bus} ({', '.join(u.hex() for u in fresh)}): "
+                             f"have only one of them new on the bus, or give ids with "
+                             f"`tdcr scan --connect {bus} --assign` and pass --connect {bus.replace('node=all', 'node=N')}")
+    if not fresh:
+        if len(found) == 1:  # reflashing a board that kept its node id
+            return nodes.node_connection(bus, next(iter(found.values())))
+        raise ProvisionError(f"every board on {bus} already has a node id, so which one is meant is unknown: "
+                             f"pass its own connection, e.g. --connect {bus.replace('node=all', 'node=N')} "
+                             f"(`tdcr scan --connect {bus}` lists them)")
+    node = nodes.assign_nodes(bus)[fresh[0]]
+    say(f"gave the new board (uid {fresh[0].hex()}) CAN node id {node}")
+    return nodes.node_connection(bus, node)

@@ -14,7 +14,7 @@ import time
 
 from tdcr import protocol, provision
 from tdcr.cli import main
-from tdcr.cli.flash import provision_board
+from tdcr.provision import provision_board
 from tdcr.kinematics import Arc
 from tdcr.link import RobotLink
 from tdcr.motion import KinematicModel

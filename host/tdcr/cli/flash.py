@@ -1,4 +1,4 @@
-"""`tdcr flash --segment N`: build and upload the firmware (or, with --env sim, the sim binary), then give the board its identity."""
+"""`tdcr flash --segment N`: build and upload the firmware (or upload a built --image; with --env sim, build the sim binary), then give the board its identity."""
 
 from __future__ import annotations
 
@@ -12,13 +12,14 @@ import subprocess
 import sys
 from dataclasses import dataclass, field
 
-from tdcr import inventory, provision, sim
-from tdcr.can import framing, nodes
+from tdcr import checkout, provision, sim
+from tdcr.can import nodes
 from tdcr.cli import targets
-from tdcr.errors import LinkError, TdcrError, UsageError
+from tdcr.errors import TdcrError, UsageError
 from tdcr.robot import ControllerConfig, Robot
 
-REPO = pathlib.Path(__file__).resolve().parents[3]
+REPO = checkout.root()  # None in an installed wheel: it has no firmware sources to build
+IMAGE_KINDS = {".bin": "raw image, as st-flash and dfu-util take it", ".elf": "linked image, for openocd"}
 NOT_FLASHABLE = {"native": "the unit-test build of the core",
                  "qemu": "the image for QEMU's netduinoplus2 (plant simulated inside; run by make qemu-test)"}
 FLASH_ADDRESS = "0x08000000"  # STM32 internal flash, where the image is linked
@@ -51,7 +52,10 @@ def register(subparsers) -> None:
     parser.add_argument("--connect", metavar="CONN", help="the board's MAVLink connection once flashed "
                         "(default: its [[controllers]] connection in the robot file)")
     targets.add_robot_option(parser)
-    parser.add_argument("--project-dir", default=str(REPO), help="PlatformIO project (default: this checkout)")
+    parser.add_argument("--project-dir", help="PlatformIO project to build (default: this checkout)")
+    parser.add_argument("--image", metavar="FILE", help="upload this built image (firmware.bin or firmware.elf, "
+                        "e.g. from a checkout's .pio/build/ENV/) with st-flash, openocd or dfu-util instead of "
+                        "building; what an installed tdcr without a checkout needs")
     parser.add_argument("--dry-run", action="store_true", help="print the exact commands, run nothing")
     parser.add_argument("--timeout", type=float, default=HEARTBEAT_TIMEOUT_S,
                         help=f"seconds to wait for the board's heartbeat (default {HEARTBEAT_TIMEOUT_S:g})")
@@ -92,13 +96,23 @@ def choose_env(requested: str | None, project: pathlib.Path) -> str:
     return requested
 
 
+def _offline_setup(project: pathlib.Path) -> pathlib.Path | None:
+    """The checkout whose tools/pio_offline.py prepares the offline PlatformIO core: the project's
+    own when it is a tdcr checkout, else this tdcr's; None when there is neither."""
+    for root in (project, REPO):
+        if root is not None and (root / "tools" / "pio_offline.py").is_file():
+            return root
+    return None
+
+
 def pio_commands(pio: str, env: str, project: pathlib.Path, upload: bool, port: str | None) -> list[Command]:
     """Prepare the offline core (unless PIO_ONLINE=1), then `pio run` (with upload)."""
     commands = []
     extra = {}
-    if os.environ.get("PIO_ONLINE") != "1":
-        extra = {"PLATFORMIO_CORE_DIR": os.environ.get("PLATFORMIO_CORE_DIR", str(REPO / ".pio-core"))}
-        commands.append(Command((sys.executable, str(REPO / "tools" / "pio_offline.py")), extra))
+    offline = _offline_setup(project) if os.environ.get("PIO_ONLINE") != "1" else None
+    if offline is not None:
+        extra = {"PLATFORMIO_CORE_DIR": os.environ.get("PLATFORMIO_CORE_DIR", str(offline / ".pio-core"))}
+        commands.append(Command((sys.executable, str(offline / "tools" / "pio_offline.py")), extra))
     argv = [pio, "run", "-d", str(project), "-e", env]
     if upload:
         argv += ["-t", "upload"]
@@ -110,28 +124,57 @@ def pio_commands(pio: str, env: str, project: pathlib.Path, upload: bool, port: 
     return commands
 
 
+def upload_command(image_bin: pathlib.Path | None, image_elf: pathlib.Path | None,
+                   port: str | None) -> tuple[Command, pathlib.Path] | None:
+    """The first uploader installed that takes one of the images given (st-flash and dfu-util the
+    .bin, openocd either), with the image it uploads; None when none is installed."""
+    if image_bin is not None and shutil.which("st-flash"):
+        return Command(("st-flash", "--reset", *(["--serial", port] if port else []), "write", str(image_bin),
+                        FLASH_ADDRESS)), image_bin
+    if shutil.which("openocd") and (image_elf or image_bin):
+        program = f"program {image_elf} verify reset exit" if image_elf else \
+                  f"program {image_bin} {FLASH_ADDRESS} verify reset exit"
+        return Command(("openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg", "-c", program)), \
+            image_elf or image_bin
+    if image_bin is not None and shutil.which("dfu-util"):
+        return Command(("dfu-util", "-a", "0", "-s", f"{FLASH_ADDRESS}:leave", "-D", str(image_bin))), image_bin
+    return None
+
+
+NO_UPLOADER = ("st-flash, openocd or dfu-util is installed: `apt-get install stlink-tools` (st-flash), "
+               "or PlatformIO to build and upload (`pip install platformio`, or `make venv` in a checkout)")
+
+
 def fallback_commands(env: str, project: pathlib.Path, port: str | None) -> list[Command]:
     """Without PlatformIO: upload the image an earlier build left, with the first uploader found."""
     build = project / ".pio" / "build" / env
-    image_bin, image_elf = build / "firmware.bin", build / "firmware.elf"
-    if shutil.which("st-flash"):
-        argv = ["st-flash", "--reset"] + (["--serial", port] if port else []) + ["write", str(image_bin),
-                                                                                  FLASH_ADDRESS]
-        image = image_bin
-    elif shutil.which("openocd"):
-        argv = ["openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg",
-                "-c", f"program {image_elf} verify reset exit"]
-        image = image_elf
-    elif shutil.which("dfu-util"):
-        argv = ["dfu-util", "-a", "0", "-s", f"{FLASH_ADDRESS}:leave", "-D", str(image_bin)]
-        image = image_bin
-    else:
-        raise FlashError("neither PlatformIO (`pio`) nor st-flash, openocd or dfu-util is installed: "
-                         "`pip install platformio` (or `make venv`), or `apt-get install stlink-tools`")
+    chosen = upload_command(build / "firmware.bin", build / "firmware.elf", port)
+    if chosen is None:
+        raise FlashError(f"neither PlatformIO (`pio`) nor {NO_UPLOADER}")
+    command, image = chosen
     if not image.is_file():
         raise FlashError(f"PlatformIO is not installed and there is no built image {image}: build it "
-                         f"where PlatformIO is (`pio run -e {env}`) and copy .pio/build/{env} here")
-    return [Command(tuple(argv))]
+                         f"where PlatformIO is (`pio run -e {env}`) and copy .pio/build/{env} here, "
+                         f"or give it with --image")
+    return [command]
+
+
+def image_commands(image: pathlib.Path, port: str | None) -> list[Command]:
+    """--image FILE: upload that file as it is (nothing is built)."""
+    if image.suffix not in IMAGE_KINDS:
+        raise UsageError(f"--image {image}: give the firmware.bin ({IMAGE_KINDS['.bin']}) or firmware.elf "
+                         f"({IMAGE_KINDS['.elf']}) of a build")
+    if not image.is_file():
+        raise UsageError(f"--image {image}: no such file")
+    chosen = upload_command(image if image.suffix == ".bin" else None,
+                            image if image.suffix == ".elf" else None, port)
+    if chosen is None and image.suffix == ".elf":
+        raise FlashError(f"openocd is not installed, and it is what uploads an .elf ({image}): `apt-get install "
+                         f"openocd`, or give the .bin of the same build to st-flash or dfu-util")
+    if chosen is None:
+        raise FlashError(f"none of st-flash, openocd or dfu-util is installed to upload {image}: "
+                         f"`apt-get install stlink-tools` (st-flash)")
+    return [chosen[0]]
 
 
 def run_commands(commands: list[Command]) -> None:
@@ -150,59 +193,37 @@ def _print_plan(robot: Robot, config: ControllerConfig, where: str) -> None:
     print("  " + " ".join(f"{name}={provision.format_value(value)}" for name, value in values.items()))
 
 
-def _board_on(found: inventory.Inventory, config: ControllerConfig) -> inventory.FoundController:
-    """The board to provision on a link: the only one there, else the unassigned one or ours."""
-    boards = found.controllers
-    if len(boards) > 1:
-        boards = [c for c in boards if c.unassigned or c.index is None] or \
-                 [c for c in boards if c.index == config.index]
-    if not boards:
-        raise LinkError(f"no heartbeat on {', '.join(c.connection for c in found.channels)}: is the board "
-                        f"powered and is this its MAVLink port?")
-    if len(boards) > 1:
-        raise LinkError(f"{len(boards)} candidate boards answer ({', '.join(c.label for c in boards)}): "
-                        f"connect only the board to flash")
-    board = boards[0]
-    if board.identity_error:
-        raise LinkError(board.identity_error)
-    return board
-
-
-def provision_board(connection: str, robot: Robot, config: ControllerConfig, timeout: float,
-                    allow_reboot: bool) -> provision.Report:
-    with inventory.survey([connection], timeout=timeout) as found:
-        board = _board_on(found, config)
-        if board.dialect_ok is False:
-            raise FlashError(f"{board.label} still speaks another dialect after flashing: is this the board "
-                             f"you flashed, and the firmware built from this checkout?")
-        print(f"found {board.label}: {'unassigned' if board.unassigned else 'segments ' + ','.join(map(str, board.segment_numbers))}, "
-              f"board {board.segments[0].board}, firmware {board.segments[0].firmware_version_text}")
-        report = provision.provision(board.params(), robot, config)
-        for line in report.lines():
-            print(line)
-        if report.reboot_needed and allow_reboot:
-            # Flashing reboots the board anyway; once more makes the new controller index live.
-            board.commands().send(246, [1])
-            print(f"rebooted it so that {', '.join(report.reboot_needed)} take effect")
-    if report.reboot_needed and allow_reboot:
-        with inventory.survey([connection], timeout=timeout) as found:
-            mine = found.of_index(config.index)
-            if len(mine) != 1 or mine[0].segment_numbers != config.segments:
-                raise FlashError(f"after the reboot controller {config.index} does not answer on {connection} "
-                                 f"with segments {config.segments}; run `tdcr scan --connect {connection}`")
-    return report
+NO_CHECKOUT = ("this tdcr is installed without a checkout, so it has no firmware to build: give a built image "
+               "with --image FILE (firmware.bin or .elf, from `pio run -e ENV` in a checkout: .pio/build/ENV/), "
+               "or a checkout with --project-dir DIR; a board that already runs the firmware only needs "
+               "`tdcr provision --segment N`")
 
 
 def run(args: argparse.Namespace) -> int:
-    project = pathlib.Path(args.project_dir).resolve()
     robot = targets.load(args)
     config = robot.controller_of(args.segment)
+    if args.image:
+        if args.env or args.project_dir:
+            raise UsageError("--image uploads a built image, --env and --project-dir choose what to build: "
+                             "give --image alone")
+        return _flash_hardware(args, robot, config, image_commands(pathlib.Path(args.image), args.port),
+                               pathlib.Path(args.image).name)
+    project = pathlib.Path(args.project_dir).resolve() if args.project_dir else REPO
+    if project is None:
+        if args.env == sim.SIM_ENV:
+            return _flash_sim(args, robot, config, None, None)
+        raise UsageError(NO_CHECKOUT)
     env = choose_env(args.env, project)
     pio = find_pio()
     if env == sim.SIM_ENV:
         return _flash_sim(args, robot, config, project, pio)
     commands = (pio_commands(pio, env, project, upload=True, port=args.port) if pio
                 else fallback_commands(env, project, args.port))
+    return _flash_hardware(args, robot, config, commands, env)
+
+
+def _flash_hardware(args, robot: Robot, config: ControllerConfig, commands: list[Command], what: str) -> int:
+    """Upload with `commands`, then give the board its identity over its MAVLink connection."""
     connection = args.connect or config.connection
     if args.dry_run:
         for command in commands:
@@ -215,41 +236,18 @@ def run(args: argparse.Namespace) -> int:
                          f"[[controllers]] table of {robot.source}")
     run_commands(commands)
     if nodes.is_bus_connection(connection):
-        connection = board_on_can_bus(connection)
-    provision_board(connection, robot, config, args.timeout, allow_reboot=True)
-    print(f"segment {args.segment}: controller {config.index} flashed ({env}) and provisioned")
+        connection = provision.connection_on_can_bus(connection)
+    provision.provision_board(connection, robot, config, args.timeout, allow_reboot=True)
+    print(f"segment {args.segment}: controller {config.index} flashed ({what}) and provisioned")
     return 0
 
 
-def board_on_can_bus(bus: str) -> str:
-    """The connection of the board just flashed on a CAN bus: it is the one without a node id,
-    which gets the lowest free one (kept in its flash) so it can be provisioned over MAVLink."""
-    handle = nodes.open_bus(bus)
-    try:
-        found = nodes.scan(handle)
-    finally:
-        handle.close()
-    fresh = [uid for uid, node in found.items() if node == framing.NODE_UNASSIGNED]
-    if len(fresh) > 1:
-        raise FlashError(f"{len(fresh)} boards without a CAN node id on {bus} ({', '.join(u.hex() for u in fresh)}): "
-                         f"flash with only one of them new on the bus, or give ids with "
-                         f"`tdcr scan --connect {bus} --assign` and pass --connect {bus.replace('node=all', 'node=N')}")
-    if not fresh:
-        if len(found) == 1:  # reflashing a board that kept its node id
-            return nodes.node_connection(bus, next(iter(found.values())))
-        raise FlashError(f"every board on {bus} already has a node id, so which one was flashed is unknown: "
-                         f"pass its own connection, e.g. --connect {bus.replace('node=all', 'node=N')} "
-                         f"(`tdcr scan --connect {bus}` lists them)")
-    node = nodes.assign_nodes(bus)[fresh[0]]
-    print(f"gave the new board (uid {fresh[0].hex()}) CAN node id {node}")
-    return nodes.node_connection(bus, node)
-
-
-def _flash_sim(args, robot: Robot, config: ControllerConfig, project: pathlib.Path, pio: str | None) -> int:
-    """SITL: build the sim binary; 'flashing' writes the identity into the sim controller's flash file."""
-    if pio is None:
+def _flash_sim(args, robot: Robot, config: ControllerConfig, project: pathlib.Path | None, pio: str | None) -> int:
+    """SITL: build the sim binary; 'flashing' writes the identity into the sim controller's flash file.
+    Without a project (an installed tdcr) there is nothing to build: the running sim's binary stays."""
+    if project is not None and pio is None:
         raise FlashError("PlatformIO (`pio`) is needed to build the sim: `make venv`")
-    commands = pio_commands(pio, sim.SIM_ENV, project, upload=False, port=None)
+    commands = pio_commands(pio, sim.SIM_ENV, project, upload=False, port=None) if project is not None else []
     connection = targets.sim_connection(config.index)
     if args.dry_run:
         for command in commands:
@@ -264,8 +262,10 @@ def _flash_sim(args, robot: Robot, config: ControllerConfig, project: pathlib.Pa
         raise FlashError(f"the sim runs controller {config.index} with {running.actuators} actuators, "
                          f"{robot.source} wants {config.actuators}: restart it with `tdcr sim stop && "
                          f"tdcr sim start --robot {args.robot or robot.name}`")
+    if project is None:
+        print("no checkout to build the sim from: the running sim's firmware stays as it is")
     run_commands(commands)
     # The sim takes CTRL_INDEX and ACT_COUNT from its command line, so no reboot is ever needed.
-    provision_board(connection, robot, config, args.timeout, allow_reboot=False)
+    provision.provision_board(connection, robot, config, args.timeout, allow_reboot=False)
     print(f"segment {args.segment}: sim controller {config.index} provisioned (kept in {running.flash})")
     return 0
