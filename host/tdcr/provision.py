@@ -237,10 +237,15 @@ def provision_board(connection: str, robot: Robot, config: ControllerConfig, tim
         report = provision(board.params(), robot, config, dry_run=dry_run)
         for line in report.lines():
             say(line)
-        if report.reboot_needed and allow_reboot and not dry_run:
+        # A sim board takes CTRL_INDEX and ACT_COUNT from its command line, not from a reboot.
+        reboot = bool(report.reboot_needed) and allow_reboot and not dry_run and not board.is_sim
+        if reboot:
             board.commands().send(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, [1])
             say(f"rebooted it so that {', '.join(report.reboot_needed)} take effect")
-    if report.reboot_needed and allow_reboot and not dry_run:
+        elif report.reboot_needed and board.is_sim and not dry_run:
+            say(f"  a sim board takes {', '.join(report.reboot_needed)} from `tdcr sim start`: restart the sim "
+                f"for this robot file")
+    if reboot:
         with inventory.survey([connection], timeout=timeout) as found:
             mine = found.of_index(config.index)
             if len(mine) != 1 or mine[0].segment_numbers != config.segments:

@@ -51,6 +51,18 @@ def test_flash_two_boards_scan_assign_restart_identities_kept(capsys, start_sim)
         assert link.segments[1].length_min == pytest.approx((0.365,) * 3, abs=1e-6)
 
 
+def test_provision_gives_a_running_sim_board_its_identity_without_building(capsys, start_sim):
+    start_sim("extended", fresh=True)  # factory-fresh boards that already run the firmware
+    code, out = _run(capsys, "provision", "--segment", "1", "--robot", "extended", "--dry-run")
+    assert code == 0 and "would set" in out and "SEG_INDEX: 255 -> 1" in out, out
+    code, out = _run(capsys, "provision", "--segment", "1", "--robot", "extended")
+    assert code == 0, out
+    assert "SEG_INDEX: 255 -> 1" in out and "saved to flash (no reboot)" in out and "rebooted" not in out
+    assert " run " not in out  # nothing built
+    code, out = _run(capsys, "scan")
+    assert code == 1 and _segments_column(out) == ["unassigned", "1"], out
+
+
 def test_flash_sim_refuses_without_a_sim_and_dry_run_prints_the_build(capsys, sim_dir):
     code, out = _run(capsys, "flash", "--env", "sim", "--segment", "0")
     assert code == 1 and "no running sim controller 0 (for segment 0): start the sim for this robot with " \

@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "tdcr.cli.robot",
     "tdcr.cli.sim",
     "tdcr.cli.flash",
+    "tdcr.cli.provision",
     "tdcr.cli.scan",
     "tdcr.cli.chain",
     "tdcr.cli.param",
