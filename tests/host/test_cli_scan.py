@@ -21,6 +21,12 @@ def _scan(capsys, boards, *extra) -> tuple[int, str]:
     return code, capsys.readouterr().out
 
 
+@pytest.fixture(autouse=True)
+def no_serial_ports(monkeypatch):
+    """This machine's own serial ports stay out of these tests (test_cli_scan_serial.py has its own)."""
+    monkeypatch.setattr("serial.tools.list_ports.comports", lambda *args, **kwargs: [])
+
+
 @pytest.fixture
 def boards():
     with ExitStack() as stack:
@@ -105,4 +111,5 @@ def test_a_silent_connection_is_named(capsys, boards):
 def test_without_connections_it_says_how_to_get_one(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("TDCR_SIM_DIR", str(tmp_path))  # no sim running there
     assert main(["scan"]) == 3
-    assert "give --connect CONN" in capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert captured.out == "serial ports: none\n" and "give --connect CONN" in captured.err

@@ -1,10 +1,10 @@
-"""`tdcr scan`: list every controller on the links and flag duplicates, unassigned boards and dialect mismatches."""
+"""`tdcr scan`: list every controller on the links (and the serial ports, with what answers on each) and flag duplicates, unassigned boards and dialect mismatches."""
 
 from __future__ import annotations
 
 import argparse
 
-from tdcr import inventory, sim
+from tdcr import inventory, serialports, sim
 from tdcr.can import framing, nodes
 from tdcr.cli import targets
 from tdcr.errors import LinkError
@@ -20,6 +20,11 @@ def register(subparsers) -> None:
     parser.add_argument("--assign", action="store_true",
                         help="on a CAN bus (can:...:node=all): give every controller without a node id one, "
                              "kept in its flash")
+    parser.add_argument("--serial", action="store_true",
+                        help="also list and probe the serial ports when there are other targets (by default "
+                             "they are probed only when no --connect, robot file connection or sim is there)")
+    parser.add_argument("--baud", type=int, default=serialports.DEFAULT_BAUD,
+                        help=f"baud rate to probe serial ports at (default {serialports.DEFAULT_BAUD})")
     parser.set_defaults(func=run)
 
 
@@ -70,18 +75,53 @@ def _row(found: inventory.FoundController) -> tuple[str, ...]:
             info.board if info else "?", dialect, found.describe_state(), found.describe_faults())
 
 
+def _scan_serial(baud: int, timeout: float, exclude: list[str]) -> list[str]:
+    """List the serial ports with what answered on each; the connections of those where a tdcr
+    controller did (ports already among the other connections are not opened twice)."""
+    taken = {c.partition(",")[0] for c in exclude}
+    ports = [p for p in serialports.list_ports() if p.device not in taken]
+    reports = serialports.survey(ports, baud=baud, timeout=timeout)
+    if not reports:
+        print("serial ports: none")
+        return []
+    print(f"serial ports (probed at {baud} baud):")
+    rows = [(r.port.device, r.port.description or "-", r.port.usb_id or "-",
+             f"SN {r.port.serial_number}" if r.port.serial_number else "-",
+             r.answer.text + (f" (probe it with --connect {r.connection})" if r.answer.kind == "skipped" else ""))
+            for r in reports]
+    widths = [max(len(row[i]) for row in rows) for i in range(4)]
+    for row in rows:
+        print("  " + "  ".join(cell.ljust(width) for cell, width in zip(row[:4], widths)) + "  " + row[4])
+    return [r.connection for r in reports if r.answer.kind == "controller"]
+
+
+def _has_targets(robot, explicit: list[str]) -> bool:
+    """Whether something other than the serial ports says where to look."""
+    return bool(explicit) or (robot is not None and any(c.connection for c in robot.controller_configs())) \
+        or sim.running_connections() is not None
+
+
 def run(args: argparse.Namespace) -> int:
     robot = targets.load(args) if args.robot else None
     running = sim.read_state() if not args.connect and sim.running_connections() is not None else None
     sim_bus = running.bus.connection if running is not None and running.bus is not None else None
+    # Serial ports are where unconfigured boards are; with a sim, a robot file's connections or
+    # --connect, the user has said where to look (and the sim is the default target of every command).
+    discover = args.serial or not _has_targets(robot, args.connect)
     try:
         connections = targets.connections(robot, args.connect)
     except LinkError:
-        if sim_bus is None:
+        if sim_bus is None and not discover:
             raise
-        connections = []  # a CAN sim whose controllers have no node id yet
+        connections = []  # a CAN sim whose controllers have no node id yet, or only the serial ports
     if sim_bus is not None:
         connections.append(sim_bus)  # the sim's bus: its unassigned controllers too
+    if discover:
+        connections += _scan_serial(args.baud, args.timeout, connections)
+        if not connections:
+            raise LinkError("no controller found: no serial port answered (see above) and no sim runs; give "
+                            "--connect CONN, add `connection = \"...\"` to the robot file's [[controllers]], "
+                            "or start the sim with `tdcr sim start`")
     bus_problems: list[str] = []
     for bus in [c for c in connections if nodes.is_bus_connection(c)]:
         reachable, problems = _scan_bus(bus, args.assign)
