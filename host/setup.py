@@ -32,7 +32,8 @@ def generate_into(target: pathlib.Path) -> None:
     missing = [name for name in INPUTS if not (REPO / name).is_file()]
     if missing:
         raise SystemExit(f"tdcr's wheel is built from a checkout: {', '.join(missing)} must be beside "
-                         f"host/ ({REPO}); run `pip wheel host/` in the checkout (an sdist cannot carry them)")
+                         f"host/ (looked in {REPO}); run `pip wheel host/` or `python -m build --wheel host/` "
+                         f"in the checkout (an sdist does not carry them)")
     target.mkdir(parents=True, exist_ok=True)
     generator = _load_generator()
     import xmlcheck  # beside generate.py, put on sys.path by it
