@@ -20,7 +20,7 @@ PIO_PREP := $(VPY) tools/pio_offline.py
 endif
 PIO := $(PIO_ENV) $(VENV)/bin/pio
 
-.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz firmware-size qemu-test bench fuzz protocol docs sim clean
+.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz firmware-size qemu-test bench fuzz protocol docs sim wheel clean
 
 all: test
 
@@ -79,6 +79,10 @@ qemu-test: $(STAMP) protocol
 	$(PIO) run -s -e qemu
 	$(VPY) -m pytest -q tests/qemu
 
+# The host tool as a wheel in dist/, to install without the checkout (docs/install.md).
+wheel: $(STAMP)
+	$(VPY) -m pip wheel --no-deps -w dist host/
+
 # The SITL firmware (one process per controller, started by `tdcr sim start`).
 sim: $(STAMP) protocol
 	$(PIO_PREP)
@@ -102,4 +106,4 @@ bench: $(STAMP) protocol
 	$(VPY) bench/run.py
 
 clean:
-	rm -rf $(BUILD) .pio
+	rm -rf $(BUILD) .pio host/build dist

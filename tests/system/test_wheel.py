@@ -8,6 +8,7 @@ import pathlib
 import re
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -97,6 +98,16 @@ def installed_tdcr(installed: dict, state: pathlib.Path, *argv: str) -> subproce
     python = installed["venv"] / "bin" / "python"
     return subprocess.run([str(python), str(installed["guard"]), str(REPO), *argv], cwd=installed["work"],
                           env=_env(installed, state), capture_output=True, text=True, timeout=120)
+
+
+def test_the_wheel_carries_the_generated_files_and_the_robots(installed):
+    with zipfile.ZipFile(installed["wheel"]) as wheel:
+        names = set(wheel.namelist())
+        table = json.loads(wheel.read("tdcr/_generated/params.json"))
+    assert {"tdcr/_generated/tdcr.py", "tdcr/_generated/params.json", "tdcr/robots/prototype.toml",
+            "tdcr/robots/extended.toml", "tdcr/cli/__init__.py"} <= names
+    assert not [n for n in names if n.startswith(("tests/", "host/", "build/")) or "__pycache__" in n]
+    assert table["params"][0]["name"] == "SYSID" and len(table["params"]) == 71
 
 
 def test_the_installed_tdcr_has_its_dialect_and_tables_and_no_checkout(installed, tmp_path):

@@ -42,9 +42,17 @@ class Command:
         return prefix + shlex.join(self.argv)
 
 
+EXIT_CODES = """exit status:
+  0  uploaded and provisioned (--dry-run: the commands printed)
+  1  building or uploading failed, no uploader or built image, no running sim for --env sim
+  2  bad command line or robot file (env, --image, no checkout and no --image)
+  3  the board does not answer after the upload, or provisioning over the link failed"""
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser("flash", help="build and upload a segment controller's firmware and "
-                                   "give the board its identity (segment, actuators, geometry)")
+                                   "give the board its identity (segment, actuators, geometry)",
+                                   formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXIT_CODES)
     parser.add_argument("--segment", type=int, required=True, help="segment the board drives (0 = base)")
     parser.add_argument("--env", help="PlatformIO env (default: the only board env in platformio.ini; "
                         "`sim` for SITL)")

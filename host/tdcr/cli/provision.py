@@ -13,10 +13,18 @@ from tdcr.provision import ProvisionError
 HEARTBEAT_TIMEOUT_S = 5.0
 
 
+EXIT_CODES = """exit status:
+  0  provisioned (--dry-run: the board was read, nothing written)
+  1  the board speaks another dialect, or does not answer under its new identity after the reboot
+  2  bad command line or robot file
+  3  no connection, no heartbeat, or a parameter not taken or read back differently"""
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "provision", help="give a flashed board its identity and the robot file's geometry and cable "
-                          "mapping (set, read back, save to flash): what `tdcr flash` does after uploading")
+                          "mapping (set, read back, save to flash): what `tdcr flash` does after uploading",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXIT_CODES)
     parser.add_argument("--segment", type=int, required=True, help="segment the board drives (0 = base)")
     parser.add_argument("--connect", metavar="CONN", help="the board's MAVLink connection (default: its "
                         "[[controllers]] connection in the robot file, else the running sim's controller)")

@@ -10,9 +10,19 @@ from tdcr.cli import targets
 from tdcr.errors import LinkError
 
 
+EXIT_CODES = """exit status:
+  0  every controller found answers with its identity and this host's dialect
+  1  something needs fixing (each `problem:` line names the remedy), or a connection
+     you named answered nothing
+  2  bad command line or robot file
+  3  nothing to scan (no --connect, robot file connection, running sim, or serial port
+     where a controller answered), or a connection cannot be opened"""
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "scan", help="find every segment controller on the links (exit 1 when something needs fixing)")
+        "scan", help="find every segment controller on the links (exit 1 when something needs fixing)",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXIT_CODES)
     targets.add_connect_option(parser)
     parser.add_argument("--robot", help="take the connections from this robot file's [[controllers]]")
     parser.add_argument("--timeout", type=float, default=2.0,
