@@ -132,10 +132,9 @@ def sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path | None:
 def build_sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path:
     """The sim firmware to run: a given one as it is, else built from the checkout with
     PlatformIO through the offline core, as `make sim` does."""
-    given = sim_binary(binary)
-    root = checkout.root()
     if binary or os.environ.get("TDCR_SIM_BINARY"):
-        return given
+        return sim_binary(binary)
+    root = checkout.root()
     if root is None:
         raise SimError(NO_BINARY)
     python = sys.executable
@@ -152,7 +151,7 @@ def build_sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path:
     )
     if result.returncode != 0:
         raise SimError(f"building the sim firmware failed:\n{result.stdout}{result.stderr}")
-    return given
+    return sim_binary()
 
 
 def read_state() -> SimState | None:
