@@ -172,7 +172,9 @@ def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int,
                          f"(reflash it with `tdcr flash --segment {config.segments[0]}`)")
     changes = _order(differences(current, wanted))
     if dry_run:
-        return Report(config.index, config.segments, tuple(changes), 0, False, dry_run=True)
+        # Read, not written: the parameters that already have the robot file's values.
+        return Report(config.index, config.segments, tuple(changes), len(wanted) - len(changes), False,
+                      dry_run=True)
     for change in changes:
         try:
             params.set(change.name, change.new, current[change.name].type)

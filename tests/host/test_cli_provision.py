@@ -42,8 +42,11 @@ def test_a_fresh_board_is_provisioned_rebooted_once_and_answers_under_its_new_in
 
         # Again: nothing to change, saved again, no reboot.
         code, out, _ = _run(capsys, "provision", "--segment", "1", *conn)
-        assert code == 0 and "parameters already as the robot file says, saved to flash" in out
+        assert code == 0 and "all 21 parameters already as the robot file says, saved to flash" in out
         assert board.reboots == 1
+        code, out, _ = _run(capsys, "provision", "--segment", "1", "--dry-run", *conn)
+        assert code == 0 and "all 21 parameters already as the robot file says\n" in out
+        assert "dry run: nothing was written (0 parameter(s) differ)" in out
 
 
 def test_no_reboot_leaves_the_new_index_for_the_next_power_up(capsys, robot_file):
