@@ -51,7 +51,7 @@ TYPICAL = {
                               actuator_count=6, sections=7, build_flags=2, board="sim",
                               queue_capacity=32, lead_max=2000),
     "TDCR_CONTROLLER_STATUS": dict(time_usec=3_600_000_123, tick=3_600_000, fault_flags=0x301,
-                                   loop_time_max=412, setpoints_accepted=180_000, setpoints_rejected=3,
+                                   loop_time_max=412, setpoints_accepted=180_000, setpoints_rejected=3, setpoints_dropped=12,
                                    loop_period=1000, loop_time_avg=87, state=4, reset_cause=3,
                                    rx_crc_errors=2, rx_parser_drops=5, rx_overruns=17, can_errors=0,
                                    events_dropped=1, tx_dropped=40, commander_system=255,

@@ -56,7 +56,7 @@
         <description>Latched. An actuator's measured position went beyond a soft stroke limit (parameters, default 0 - 150 mm) while it was driven further outward; it was stopped. This check trusts the encoder: a reversed encoder is caught by TDCR_FAULT_FOLLOWING_ERROR and TDCR_FAULT_ENCODER_DIRECTION instead. Remedy: command cable lengths within the limits (the host's inverse kinematics should never ask for them: report it), check the zero offsets; clear faults.</description>
       </entry>
       <entry value="16" name="TDCR_FAULT_SETPOINT_INVALID">
-        <description>Latched. A setpoint was rejected: NaN or infinite value, a length outside the cable limits, a velocity above the speed limit, a target time too far in the past or future, or a segment index this controller does not drive. The robot did not move on it; the count is in TDCR_CONTROLLER_STATUS.setpoints_rejected and a STATUSTEXT says why. Remedy: fix the host's trajectory; clear faults.</description>
+        <description>Latched. A setpoint was rejected: NaN or infinite value, a length outside the cable limits, a velocity (or a speed implied by two queued points) above the speed limit, a target time further ahead than SP_LEAD_MAX_MS, or a segment index this controller does not drive. (A setpoint that arrives more than SP_LATE_MAX_MS after its time, or finds the queue full, is dropped and counted in TDCR_CONTROLLER_STATUS.setpoints_dropped instead: its timing, not its content, is wrong, and ignoring it moves nothing.) The robot did not move on it; the count is in TDCR_CONTROLLER_STATUS.setpoints_rejected and a STATUSTEXT says why. Remedy: fix the host's trajectory; clear faults.</description>
       </entry>
       <entry value="32" name="TDCR_FAULT_PARAM_STORE_CORRUPT">
         <description>Latched. No valid parameter set was found in flash at boot (bad magic, version or CRC in both copies): the controller runs with default parameters. Remedy: set the parameters again and save them with MAV_CMD_PREFLIGHT_STORAGE (param1 = 1); clear faults.</description>
@@ -193,7 +193,7 @@
   </enums>
   <messages>
     <message id="31100" name="TDCR_CABLE_SETPOINT">
-      <description>Host to controller: the cable lengths one segment must have at a time on the controller's clock. The host streams them ahead of time (the lead time: for planned motions as much as the queue holds, TDCR_SEGMENT_INFO.queue_capacity, so a stalled host is absorbed; about 100 ms for jogging); the controller queues them per segment and interpolates linearly between them, so host jitter does not reach the actuators. Only accepted in ARMED. A rejected setpoint sets TDCR_FAULT_SETPOINT_INVALID and never moves the robot. There is no acknowledgement: TDCR_CABLE_STATE.setpoint_seq shows the last one used.</description>
+      <description>Host to controller: the cable lengths one segment must have at a time on the controller's clock. The host streams them ahead of time (the lead time: for planned motions as much as the queue holds, TDCR_SEGMENT_INFO.queue_capacity, so a stalled host is absorbed; about 100 ms for jogging); the controller queues them per segment and interpolates linearly between them, so host jitter does not reach the actuators. Only accepted in ARMED. A rejected setpoint sets TDCR_FAULT_SETPOINT_INVALID and never moves the robot; a late one (more than SP_LATE_MAX_MS after its time) or one that finds the queue full is dropped and counted (TDCR_CONTROLLER_STATUS.setpoints_dropped), without a fault. There is no acknowledgement: TDCR_CABLE_STATE.setpoint_seq shows the last one used.</description>
       <field type="uint64_t" name="time_usec" units="us">Target time on the controller's clock (us since the controller booted; map host time with TIMESYNC).</field>
       <field type="uint32_t" name="seq">Sequence number, incremented by the host for every setpoint of this segment. Used to detect loss and to measure latency.</field>
       <field type="float[3]" name="length" units="m">Target cable lengths, one per tendon.</field>
@@ -246,6 +246,7 @@
       <field type="uint32_t" name="loop_time_max" units="us">Worst-case control tick duration since boot.</field>
       <field type="uint32_t" name="setpoints_accepted">Setpoints accepted since boot (all segments).</field>
       <field type="uint32_t" name="setpoints_rejected">Setpoints rejected since boot (all segments), see TDCR_FAULT_SETPOINT_INVALID.</field>
+      <field type="uint32_t" name="setpoints_dropped">Setpoints dropped since boot (all segments) for their timing: more than SP_LATE_MAX_MS late, or the segment's queue full. Not a fault: the robot went on with its queued plan.</field>
       <field type="uint16_t" name="loop_period" units="us">Nominal control period (1000 us at the default 1 kHz).</field>
       <field type="uint16_t" name="loop_time_avg" units="us">Mean control tick duration over the last second.</field>
       <field type="uint8_t" name="state" enum="TDCR_CONTROLLER_STATE">State of the controller.</field>

@@ -311,6 +311,24 @@ static controller_result_t reject(controller_t *c, const char *why, int segment)
     return CTRL_REJECTED;
 }
 
+/* A setpoint whose timing, not its content, is wrong: it arrived after SP_LATE_MAX_MS past its
+ * time (a stalled host or link: its target is history) or finds the queue full (the host ran
+ * ahead of the controller's clock). Ignoring it moves nothing; the queued plan and, when the
+ * host stays away, the watchdog decide what happens. So it is counted and reported (once a
+ * second at most), not latched: a fault would e-stop a robot that only had a late packet. */
+#define DROP_REPORT_US 1000000u
+
+static controller_result_t drop(controller_t *c, const char *why, int segment, uint64_t now_us)
+{
+    c->setpoints_dropped++;
+    if (c->drop_reported_us == 0 || now_us - c->drop_reported_us >= DROP_REPORT_US) {
+        c->drop_reported_us = now_us;
+        events_post(EVENT_WARNING, "seg %d setpoint dropped: %s (%lu so far)", segment, why,
+                    (unsigned long)c->setpoints_dropped);
+    }
+    return CTRL_DROPPED;
+}
+
 controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t seq,
                                         uint64_t time_us, const float length_mm[],
                                         const float velocity_mm_s[], bool clear_queue,
@@ -328,7 +346,7 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
         return reject(c, "time too far ahead", robot_segment);
     }
     if (time_us + c->settings.late_max_us < now_us) {
-        return reject(c, "time too far in the past", robot_segment);
+        return drop(c, "too late", robot_segment, now_us);
     }
     setpoint_t sp = {.time_us = time_us, .velocity_valid = velocity_mm_s != NULL};
     const uint8_t first = (uint8_t)(segment * ACTUATORS_PER_SEGMENT);
@@ -369,7 +387,7 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
         return reject(c, "length outside the cable limits", robot_segment);
     }
     if (r == SETPOINT_REJECTED_FULL) {
-        return reject(c, "queue full", robot_segment);
+        return drop(c, "queue full", robot_segment, now_us);
     }
     c->setpoint_seq[segment] = seq;
     c->setpoints_accepted++;

@@ -44,6 +44,7 @@ typedef enum {
     CTRL_DENIED_LIMITS,      /* an actuator is outside its soft limits (STATUSTEXT says which) */
     CTRL_INVALID_ARGUMENT,   /* unknown segment or method              */
     CTRL_REJECTED,           /* setpoint refused (reason in a STATUSTEXT) */
+    CTRL_DROPPED,            /* setpoint ignored for its timing (late, queue full): no fault */
 } controller_result_t;
 
 /* Everything the controller needs that is not per actuator (derived from parameters). */
@@ -87,6 +88,8 @@ typedef struct {
     uint8_t homing_seek_done;              /* of those, the ones at their end stop           */
     uint64_t homing_started_us;
     uint32_t setpoints_accepted, setpoints_rejected;
+    uint32_t setpoints_dropped;            /* late or queue full: ignored, not a fault      */
+    uint64_t drop_reported_us;             /* last STATUSTEXT about dropped setpoints       */
     bool estop_input;                      /* the board's e-stop input is asserted now      */
 } controller_t;
 

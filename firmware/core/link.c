@@ -244,7 +244,7 @@ static void send_controller_status(app_t *app, bool essential)
     mavlink_msg_tdcr_controller_status_pack_chan(
         link->sysid, link->compid, MAVLINK_COMM_0, &msg, app->now_us, app->ticks,
         controller_fault_flags(c), app->loop_time_max_us, c->setpoints_accepted,
-        c->setpoints_rejected, (uint16_t)app->period_us, app->loop_time_avg_us,
+        c->setpoints_rejected, c->setpoints_dropped, (uint16_t)app->period_us, app->loop_time_avg_us,
         (uint8_t)c->state, (uint8_t)app->reset_cause, link->rx.crc_errors,
         link->rx.frames_bad - link->rx.crc_errors, lost.rx_overruns + link->rx.overruns,
         lost.can_errors, events_dropped(), link->frames_dropped_tx, commander_system,

@@ -107,6 +107,7 @@ class FakeController:
         self.commands: list[tuple[int, tuple]] = []
         self.setpoints: list = []
         self.rejected = 0
+        self.dropped = 0
         self.accepted = 0
 
         self._mav = protocol.new_link(system_id, self.component)
@@ -204,8 +205,8 @@ class FakeController:
 
     def _status(self):
         return self._mav.tdcr_controller_status_encode(
-            int(self.now() * 1e6), 0, self.faults, 50, self.accepted, self.rejected, 1000, 20,
-            self.state, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            int(self.now() * 1e6), 0, self.faults, 50, self.accepted, self.rejected, self.dropped,
+            1000, 20, self.state, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def _segment_info(self, seg: FakeSegment):
         lo = [seg.nominal - self.home_position] * 3
@@ -336,9 +337,16 @@ class FakeController:
         hi = seg.nominal + self.stroke - self.home_position if seg else 0
         valid = (seg is not None and self.state == ARMED
                  and all(math.isfinite(x) and lo - 1e-6 <= x <= hi + 1e-6 for x in lengths)
-                 and self.now() - self.late_max <= t <= self.now() + self.lead_max
-                 and (msg.flags & 2 or len([i for i in seg.queue if i[0] < t]) < self.queue_capacity))
+                 and t <= self.now() + self.lead_max)
         self.setpoints.append((msg.segment, t, lengths, msg.flags, msg.seq, self.now()))
+        # As the firmware: a point too late, or one that finds the queue full, is dropped and
+        # counted, not a fault (its timing is wrong, not its content).
+        late = t < self.now() - self.late_max
+        full = not msg.flags & 2 and seg is not None and \
+            len([i for i in seg.queue if i[0] < t]) >= self.queue_capacity
+        if valid and (late or full):
+            self.dropped += 1
+            return
         if not valid:
             self.rejected += 1
             if self.state == ARMED:

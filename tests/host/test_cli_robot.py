@@ -146,7 +146,7 @@ def test_status_json_carries_the_loop_health(fake, capsys):
     assert tdcr(fake, "status", "--robot", "prototype", "--json") == 0
     loop = json.loads(capsys.readouterr().out)["controllers"][0]["loop"]
     assert loop == {"period_us": 1000, "tick_avg_us": 20, "tick_max_us": 50, "setpoints_accepted": 0,
-                    "setpoints_rejected": 0, "reset_cause": "UNKNOWN"}
+                    "setpoints_rejected": 0, "setpoints_dropped": 0, "reset_cause": "UNKNOWN"}
 
 
 def test_play_poses_with_recording_then_validate_it(fake, tmp_path, capsys):

@@ -1,5 +1,6 @@
 """Streamer against fake controllers: timed, synchronous setpoints; safe stops on loss, fault and Ctrl-C."""
 
+import math
 import threading
 import time
 
@@ -11,7 +12,7 @@ from tdcr.errors import LinkLostError, MotionError, MotionInterrupted
 from tdcr.kinematics import Arc
 from tdcr.link import RobotLink
 from tdcr.motion import KinematicModel, Streamer, joint_move
-from tdcr.motion.streamer import QUEUE_MARGIN, SLEW
+from tdcr.motion.streamer import CLOCK_SLACK_HOST_S, QUEUE_MARGIN, SLEW
 from tdcr.robot import load_robot
 
 SCALE = 3.0  # the fakes' clocks run 3x faster: a 4 s move takes 1.3 s, the watchdog leaves 233 ms of slack
@@ -61,9 +62,10 @@ def test_move_reaches_the_goal_with_synchronous_timed_setpoints(robot2):
     host_a, host_b = (fake._start + (np.array([sp[1] for sp in sps]) - fake.clock_offset) / SCALE
                       for fake, sps in zip(fakes, (a, b)))
     assert np.max(np.abs(host_a - host_b)) < 0.002
-    # Lead: as much as the controllers queue, less the margin: (32 - 4) / 50 Hz = 0.56 s.
+    # Lead: as much as the controllers queue, less the margin: at this time scale (32 - 6) / 50 Hz.
     lead = np.array([sp[1] - sp[5] for sp in a])
-    assert streamer.auto_lead() == pytest.approx((32 - QUEUE_MARGIN) / 50)
+    assert streamer.auto_lead() == pytest.approx((32 - math.ceil(CLOCK_SLACK_HOST_S * SCALE * 50)) / 50)
+    assert streamer.auto_lead() <= (32 - QUEUE_MARGIN) / 50
     assert 0.9 * streamer.auto_lead() < np.median(lead) < 1.1 * streamer.auto_lead()
     # Every step within the speed limit on the controller clock.
     lengths = np.array([sp[2] for sp in a])
@@ -138,7 +140,7 @@ def test_a_stalled_host_is_absorbed_by_the_queues(robot2):
     assert result.retimed == 0.0
     assert all(f.state == ARMED and not f.faults for f in fakes)
     assert all(_arrived_before_due(f) for f in fakes)
-    assert all(f.rejected == 0 for f in fakes)
+    assert all(f.rejected == 0 and f.dropped == 0 for f in fakes)
 
 
 def test_a_stall_longer_than_the_queue_retimes_the_plan_and_never_sends_stale(robot2):
@@ -150,6 +152,7 @@ def test_a_stall_longer_than_the_queue_retimes_the_plan_and_never_sends_stale(ro
     assert result.retimed > 0.2
     assert all(f.state == ARMED and not f.faults for f in fakes)
     assert all(_arrived_before_due(f) for f in fakes)
+    assert all(f.dropped == 0 for f in fakes)
     # Re-timed, not skipped: every point of the plan was sent, in order on each clock.
     deadline = time.monotonic() + 1.0  # the last datagrams may still be on their way
     while any(len(f.setpoints) < result.setpoints for f in fakes) and time.monotonic() < deadline:

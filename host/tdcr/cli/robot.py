@@ -335,6 +335,8 @@ def _report_motion(model, link, target_tip, result) -> None:
         line += " (cables still settling)"
     if result.late_ticks:
         line += f"; {result.late_ticks} setpoints sent late (host too busy?)"
+    if result.dropped:
+        line += f"; the controllers dropped {result.dropped} setpoints as late or beyond their queue"
     print(line)
 
 
@@ -424,7 +426,8 @@ def run_status(args) -> int:
         else:
             print(f"  loop: tick avg {loop['tick_avg_us']} us, max {loop['tick_max_us']} us of "
                   f"{loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
-                  f"{loop['setpoints_rejected']} rejected; last reset {loop['reset_cause']}")
+                  f"{loop['setpoints_rejected']} rejected, {loop['setpoints_dropped']} dropped (late or queue "
+                  f"full); last reset {loop['reset_cause']}")
         print(f"  {health.loss_line(entry['losses'])}")
         if entry["commander"] is not None:
             print(f"  driven by {entry['commander']['text']}")
@@ -465,7 +468,7 @@ def _loop_health(status) -> dict | None:
         return None
     return {"period_us": status.loop_period, "tick_avg_us": status.loop_time_avg,
             "tick_max_us": status.loop_time_max, "setpoints_accepted": status.setpoints_accepted,
-            "setpoints_rejected": status.setpoints_rejected,
+            "setpoints_rejected": status.setpoints_rejected, "setpoints_dropped": status.setpoints_dropped,
             "reset_cause": protocol.enum_name("TDCR_RESET_CAUSE", status.reset_cause)}
 
 

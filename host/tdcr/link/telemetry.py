@@ -52,6 +52,7 @@ class ControllerStatus:
     loop_time_avg: int
     loop_period: int
     reset_cause: int
+    setpoints_dropped: int = 0  # late or queue full: ignored by the controller, not a fault
     # Loss accounting since boot (docs/protocol.md): what the link lost on the way in and out.
     rx_crc_errors: int = 0
     rx_parser_drops: int = 0
@@ -143,7 +144,7 @@ class Telemetry:
                 component_id=component, received=now, time_usec=msg.time_usec,
                 fault_flags=msg.fault_flags, state=msg.state,
                 setpoints_accepted=msg.setpoints_accepted, setpoints_rejected=msg.setpoints_rejected,
-                loop_time_max=msg.loop_time_max, loop_time_avg=msg.loop_time_avg,
+                setpoints_dropped=msg.setpoints_dropped, loop_time_max=msg.loop_time_max, loop_time_avg=msg.loop_time_avg,
                 loop_period=msg.loop_period, reset_cause=msg.reset_cause,
                 rx_crc_errors=msg.rx_crc_errors, rx_parser_drops=msg.rx_parser_drops,
                 rx_overruns=msg.rx_overruns, can_errors=msg.can_errors,

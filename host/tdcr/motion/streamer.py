@@ -24,6 +24,7 @@ controller every other controller is e-stopped. Nothing ever keeps moving withou
 from __future__ import annotations
 
 import contextlib
+import math
 import gc
 import statistics
 import threading
@@ -54,8 +55,12 @@ SLEW = 0.25
 SETTLE_TOLERANCE = 0.0001
 SETTLE_TIMEOUT = 3.0  # robot s past the trajectory's end before a move is reported unsettled
 # The automatic lead keeps this many points of every controller's queue free: the last tick may
-# land a little earlier than planned (SLEW), and a retried tick must still fit.
+# land a little earlier than planned (SLEW), and a retried tick must still fit ...
 QUEUE_MARGIN = 4
+# ... and as many as fit in this much host time: a loaded sim's clock falls behind the wall clock
+# by tens of milliseconds now and then (it is a process, not a crystal), and every host
+# millisecond of that is `time scale` milliseconds of queue on its clock.
+CLOCK_SLACK_HOST_S = 0.04
 # ... and is at most this long (robot s): a host that dies outright leaves at most this much
 # planned motion to run before the controllers' watchdog holds.
 MAX_AUTO_LEAD_S = 1.0
@@ -113,6 +118,8 @@ class StreamResult:
     settled: bool  # measured within tolerance of the final target
     late_ticks: int  # ticks the host sent later than their lead allowed
     retimed: float = 0.0  # robot s the plan was moved later because the host stalled
+    dropped: int = 0  # setpoints the controllers ignored as late or finding the queue full, as
+                      # far as their last TDCR_CONTROLLER_STATUS (1 Hz) tells
 
 
 class Feed:
@@ -191,7 +198,8 @@ class Streamer:
         capacities = [info.queue_capacity for info in infos]
         if not infos or min(capacities) == 0:
             return FALLBACK_LEAD_S
-        lead = (min(capacities) - QUEUE_MARGIN) / self.rate_hz
+        margin = max(QUEUE_MARGIN, math.ceil(CLOCK_SLACK_HOST_S * self.time_scale() * self.rate_hz))
+        lead = (min(capacities) - margin) / self.rate_hz
         limits = [info.lead_max for info in infos if info.lead_max > 0]
         if limits:
             lead = min(lead, 0.8 * min(limits))
@@ -267,9 +275,12 @@ class Streamer:
         except KeyboardInterrupt:
             raise disarm_after_interrupt(self.link) from None
         started = time.monotonic()
+        dropped_before = self._dropped()
         try:
             with _short_gc_pauses():
-                return self._stream(feed, on_progress, started)
+                result = self._stream(feed, on_progress, started)
+            result.dropped = self._dropped() - dropped_before
+            return result
         except KeyboardInterrupt:
             raise disarm_after_interrupt(self.link) from None
         except LinkLostError as exc:
@@ -278,6 +289,11 @@ class Streamer:
         except (MotionError, LinkError) as exc:
             problems = self.link.stop_all(estop=True)
             raise type(exc)(self._stop_message(str(exc), problems, started)) from None
+
+    def _dropped(self) -> int:
+        statuses = self.link.telemetry.statuses
+        return sum(s.setpoints_dropped for c in self.controllers
+                   if (s := statuses.get(c.component_id)) is not None)
 
     def _stop_message(self, message: str, problems: list[str], since: float) -> str:
         text = f"{message}; the controllers were e-stopped (clear with `tdcr clear`)"

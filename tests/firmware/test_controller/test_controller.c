@@ -300,7 +300,7 @@ static void test_infinite_velocity_and_out_of_range_lengths_are_rejected(void)
     TEST_ASSERT_EQUAL_FLOAT(150.0f, ctl.queues[0].items[ctl.queues[0].head].position_mm[0]);
 }
 
-static void test_setpoint_times_too_far_ahead_or_behind_are_rejected(void)
+static void test_setpoint_times_too_far_ahead_are_rejected_and_too_late_dropped(void)
 {
     armed_at_75(3);
     float len[3] = {cable(75), cable(75), cable(75)};
@@ -308,13 +308,36 @@ static void test_setpoint_times_too_far_ahead_or_behind_are_rejected(void)
                           controller_setpoint(&ctl, 0, 1, now + 3000000, len, NULL, false, now));
     controller_clear_faults(&ctl, 0);
     controller_arm(&ctl, now);
-    TEST_ASSERT_EQUAL_INT(CTRL_REJECTED,
-                          controller_setpoint(&ctl, 0, 1, now - 600000, len, NULL, false, now));
-    controller_clear_faults(&ctl, 0);
-    controller_arm(&ctl, now);
+    /* Too late (a stalled host or link): ignored and counted, no fault, nothing moves. */
+    float away[3] = {cable(80), cable(75), cable(75)};
+    TEST_ASSERT_EQUAL_INT(CTRL_DROPPED,
+                          controller_setpoint(&ctl, 0, 1, now - 600000, away, NULL, false, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);
+    TEST_ASSERT_EQUAL_INT(0, ctl.faults);
+    TEST_ASSERT_EQUAL_UINT32(1, ctl.setpoints_dropped);
+    step(300);
+    TEST_ASSERT_FLOAT_WITHIN(0.05, 75.0, plant_mm[0]);
     /* Slightly late is fine: it becomes due now. */
     TEST_ASSERT_EQUAL_INT(CTRL_OK,
                           controller_setpoint(&ctl, 0, 1, now - 100000, len, NULL, false, now));
+}
+
+static void test_a_setpoint_finding_the_queue_full_is_dropped_and_the_plan_goes_on(void)
+{
+    armed_at_75(3);
+    for (int j = 0; j < SETPOINT_QUEUE_LEN; j++) {
+        send(0, now + 20000u * (uint64_t)(j + 1), 75.0f + 0.02f * (float)j, 75.0f, 75.0f);
+    }
+    TEST_ASSERT_EQUAL_UINT32((uint32_t)SETPOINT_QUEUE_LEN, ctl.setpoints_accepted);
+    float len[3] = {cable(75.0f + 0.02f * SETPOINT_QUEUE_LEN), cable(75), cable(75)};
+    TEST_ASSERT_EQUAL_INT(CTRL_DROPPED,
+                          controller_setpoint(&ctl, 0, 1, now + 20000u * (SETPOINT_QUEUE_LEN + 1),
+                                              len, NULL, false, now));
+    TEST_ASSERT_EQUAL_INT(0, ctl.faults);
+    TEST_ASSERT_EQUAL_UINT32(1, ctl.setpoints_dropped);
+    step(20 * SETPOINT_QUEUE_LEN + 100);  /* the queued plan runs to its last point, 75.62 mm */
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);
+    TEST_ASSERT_FLOAT_WITHIN(0.1, 75.0 + 0.02 * (SETPOINT_QUEUE_LEN - 1), plant_mm[0]);
 }
 
 static void test_implied_speed_above_the_limit_is_rejected(void)
@@ -668,7 +691,8 @@ int main(void)
     RUN_TEST(test_armed_without_setpoints_holds_for_the_idle_time_then_disarms);
     RUN_TEST(test_nan_setpoint_is_rejected_and_nothing_moves);
     RUN_TEST(test_infinite_velocity_and_out_of_range_lengths_are_rejected);
-    RUN_TEST(test_setpoint_times_too_far_ahead_or_behind_are_rejected);
+    RUN_TEST(test_setpoint_times_too_far_ahead_are_rejected_and_too_late_dropped);
+    RUN_TEST(test_a_setpoint_finding_the_queue_full_is_dropped_and_the_plan_goes_on);
     RUN_TEST(test_implied_speed_above_the_limit_is_rejected);
     RUN_TEST(test_unknown_segment_is_rejected);
     RUN_TEST(test_jammed_actuator_is_a_direction_fault_that_stops_everything);
