@@ -102,6 +102,7 @@ class Robot:
     # The [[segments]] as written: what the controllers store and report (provision, match checks)
     # and what the cables' home lengths are measured from. None = the same as segments.
     nominal: tuple[Segment, ...] | None = None
+    tendon_diameter: float | None = None  # m, the cables'; None: not given (holes >= 1 mm apart)
 
     @property
     def nominal_segments(self) -> tuple[Segment, ...]:
@@ -180,7 +181,40 @@ def _tendon_angles(value: Any) -> tuple[float, ...]:
     # i.e. no gap between neighbours may reach 180 deg. Coincident tendons are a typo.
     if min(gaps) < 1e-9 or max(gaps) >= 180.0:
         raise _Bad(what)
-    return tuple(math.radians(a) for a in angles)
+    # One convention everywhere: -30 and 330 are the same hole, and the controllers store 0..360.
+    return tuple(math.radians(a % 360.0) for a in angles)
+
+
+# Without a tendon_diameter, holes closer than this (centre to centre) are refused: they overlap
+# for any cable a lab would use (the ftdcr v4's nearest holes are 1.06 mm apart, 0.2 mm cables).
+MIN_HOLE_SPACING_DEFAULT = 0.001  # m
+HOLE_SPACING_PER_DIAMETER = 2.0  # with a tendon_diameter: a wall as thick as the cable between holes
+
+
+def hole_spacing(tendon_diameter: float | None) -> float:
+    """The least distance (m) allowed between the centres of two tendon holes in one disk."""
+    if tendon_diameter is None:
+        return MIN_HOLE_SPACING_DEFAULT
+    return HOLE_SPACING_PER_DIAMETER * tendon_diameter
+
+
+def hole_conflict(segments, spacing: float) -> str | None:
+    """The first pair of tendon holes closer than `spacing` in some disk, in words, or None.
+
+    A segment's tendons run through the disks of every proximal segment, so the disks of segment
+    j carry the holes of every tendon of segments j..N-1, each at its own radius and angle: every
+    pair of tendons meets in the disks of the more proximal of their two segments."""
+    holes = [(k, t, seg.tendon_radius, angle) for k, seg in enumerate(segments)
+             for t, angle in enumerate(seg.tendon_angles)]
+    for i, (k1, t1, r1, a1) in enumerate(holes):
+        for k2, t2, r2, a2 in holes[i + 1:]:
+            distance = math.hypot(r1 * math.cos(a1) - r2 * math.cos(a2), r1 * math.sin(a1) - r2 * math.sin(a2))
+            if distance < spacing:
+                return (f"tendon {t2} of segment {k2} ({math.degrees(a2):.4g} deg, radius {r2 * 1000:.4g} mm) "
+                        f"passes {distance * 1000:.2f} mm from tendon {t1} of segment {k1} "
+                        f"({math.degrees(a1):.4g} deg, radius {r1 * 1000:.4g} mm) in the disks of segment "
+                        f"{k1}: holes need {spacing * 1000:.3g} mm between centres")
+    return None
 
 
 def _segment_numbers(value: Any) -> tuple[int, ...]:
@@ -226,6 +260,8 @@ _TOP_KEYS: dict[str, tuple[bool, str]] = {
     "segments": (True, "one or more [[segments]] tables"),
     "controllers": (False, "[[controllers]] tables, one per segment controller board"),
     "calibration": (False, "a table [calibration] written by `tdcr calibrate fit`"),
+    "tendon_diameter": (False, "the cables' diameter > 0 in m (tendon holes are then kept 2 diameters "
+                               "apart, centre to centre)"),
 }
 
 _ACTUATOR_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
@@ -507,6 +543,16 @@ class _Reader:
         if not isinstance(segments, list) or not segments:
             raise self.fail("", "segments", _TOP_KEYS["segments"][1], segments)
         parsed = tuple(self.segment(seg, i + 1) for i, seg in enumerate(segments))
+        diameter = None
+        if "tendon_diameter" in data:
+            diameter = data["tendon_diameter"]
+            if isinstance(diameter, bool) or not isinstance(diameter, (int, float)) or not 0 < diameter < 0.05:
+                raise self.fail("", "tendon_diameter", _TOP_KEYS["tendon_diameter"][1], diameter)
+            diameter = float(diameter)
+        conflict = hole_conflict(parsed, hole_spacing(diameter))
+        if conflict:
+            raise RobotFileError(f"{self.source}: [[segments]] tendon holes collide: {conflict}; change "
+                                 f"tendon_angles_deg (or tendon_radius) of a segment")
         controllers = self.controllers(data["controllers"], parsed) if "controllers" in data else ()
         actuator = self.actuator(data["actuator"])
         calibrated, calibration = parsed, None
@@ -520,6 +566,7 @@ class _Reader:
             controllers=controllers,
             calibration=calibration,
             nominal=parsed if calibration is not None else None,
+            tendon_diameter=diameter,
         )
 
 

@@ -27,8 +27,12 @@ def mine(tmp_path, capsys):
     return path
 
 
-def test_init_copies_a_shipped_robot_with_its_comments(capsys, tmp_path, mine):
-    assert mine.read_text() == builtin_robot_text("prototype")
+def test_init_copies_a_shipped_robot_with_its_comments_under_the_files_name(capsys, tmp_path, mine):
+    shipped, copied = builtin_robot_text("prototype").splitlines(), mine.read_text().splitlines()
+    changed = [(a, b) for a, b in zip(shipped, copied) if a != b]
+    assert len(shipped) == len(copied) and [b for _, b in changed] == [
+        'name = "mine"', 'description = "started from the built-in prototype with `tdcr chain init`"']
+    assert load_robot(mine).name == "mine"
     code, _, err = _run(capsys, "chain", "init", str(mine))
     assert code == 2 and "exists (add --force" in err
     assert _run(capsys, "chain", "init", str(mine), "--from", "extended", "--force")[0] == 0
@@ -152,3 +156,11 @@ def test_tomlkit_round_trip_is_exact():
     # The premise of editing in place: parsing and dumping changes nothing.
     text = builtin_robot_text("extended")
     assert tomlkit.dumps(tomlkit.parse(text)) == text
+
+
+def test_each_added_segment_gets_holes_clear_of_every_other_segment(capsys, mine):
+    for _ in range(3):
+        assert _run(capsys, "chain", "add", "--robot", str(mine))[0] == 0
+    robot = load_robot(mine)  # loading checks every pair of holes (docs/robot.md)
+    angles = [sorted(round(math.degrees(a)) % 360 for a in seg.tendon_angles) for seg in robot.segments]
+    assert angles == [[90, 210, 330], [30, 150, 270], [60, 180, 300], [0, 120, 240]]

@@ -140,3 +140,45 @@ def test_invalid_toml_and_missing_files(tmp_path):
     binary.write_bytes(b"\xff\xfe\x00")
     with pytest.raises(RobotFileError, match="cannot read"):
         load_robot(binary)
+
+
+SECOND = """
+[[segments]]
+length = 0.22
+tendon_radius = 0.035
+sections = 7
+tendon_angles_deg = ANGLES
+extensible = false
+max_curvature = 7.142857
+"""
+
+
+def _two_segments(distal_angles: str, top: str = "") -> str:
+    return _with(VALID, 'name = "test"', f'name = "test"\n{top}') + SECOND.replace("ANGLES", distal_angles)
+
+
+def test_tendon_angles_are_kept_as_directions_0_to_360():
+    robot = parse_robot(_with(VALID, "[90, 210, 330]", "[90, 210, -30]"))
+    assert [round(math.degrees(a), 9) for a in robot.segments[0].tendon_angles] == [90, 210, 330]
+
+
+def test_distal_tendons_in_the_proximal_holes_are_refused():
+    # The distal cables run through the proximal disks: at the same angles they share holes.
+    with pytest.raises(RobotFileError) as info:
+        parse_robot(_two_segments("[90, 210, 330]"), "robots/two.toml")
+    message = str(info.value)
+    assert message.startswith("robots/two.toml: [[segments]] tendon holes collide: tendon 0 of segment 1")
+    assert "0.00 mm from tendon 0 of segment 0" in message and "tendon_angles_deg" in message
+    # -30 is 330: the same hole, however it is written.
+    with pytest.raises(RobotFileError, match="tendon holes collide"):
+        parse_robot(_two_segments("[90, 210, -30]"))
+
+
+def test_the_cable_diameter_sets_how_far_apart_holes_must_be():
+    # 8 deg apart at 35 mm: 4.9 mm between centres. Fine for unknown (thin) cables, not for 3 mm ones.
+    parse_robot(_two_segments("[98, 218, 338]"))
+    with pytest.raises(RobotFileError, match="holes need 6 mm between centres"):
+        parse_robot(_two_segments("[98, 218, 338]", top="tendon_diameter = 0.003"))
+    parse_robot(_two_segments("[30, 150, 270]", top="tendon_diameter = 0.003"))
+    with pytest.raises(RobotFileError, match="'tendon_diameter'"):
+        parse_robot(_two_segments("[30, 150, 270]", top="tendon_diameter = -1"))

@@ -44,7 +44,7 @@ def register(subparsers) -> None:
     add.add_argument("--sections", type=int, help="spacer sections")
     add.add_argument("--max-curvature", type=float, help="curvature limit, 1/m")
     add.add_argument("--angles", help="tendon angles, deg, comma separated (default: the copied "
-                     "segment's turned by half the tendon spacing, so the holes do not collide)")
+                     "segment's turned to where its holes are farthest from every other segment's)")
     add.add_argument("--connect", help="connection string of the new segment's controller")
     add.set_defaults(func=run_add)
 
@@ -97,7 +97,10 @@ def run_init(args: argparse.Namespace) -> int:
     path = pathlib.Path(args.file)
     if path.exists() and not args.force:
         raise UsageError(f"{path} exists (add --force to overwrite it)")
-    path.write_text(robot_description.builtin_robot_text(args.source), encoding="utf-8")
+    doc = tomlkit.parse(robot_description.builtin_robot_text(args.source))
+    doc["name"] = path.stem  # the lab's robot from now on, not the one it was copied from
+    doc["description"] = f"started from the built-in {args.source} with `tdcr chain init`"
+    path.write_text(tomlkit.dumps(doc), encoding="utf-8")
     robot = robot_description.load_robot(path)
     print(f"wrote {path}: a copy of {args.source} ({len(robot.segments)} segment(s)); edit it or grow it "
           f"with `tdcr chain add --robot {path}`")
@@ -147,9 +150,9 @@ def run_add(args: argparse.Namespace) -> int:
         except ValueError:
             raise UsageError(f"--angles '{args.angles}': expected degrees separated by commas") from None
     else:
-        angles = values.get("tendon_angles_deg", list(robot_description.DEFAULT_TENDON_ANGLES_DEG))
-        turn = 180.0 / len(angles)  # halfway between the copied segment's tendons
-        values["tendon_angles_deg"] = [_tidy((a - turn) % 360.0) for a in angles]
+        pattern = values.get("tendon_angles_deg", list(robot_description.DEFAULT_TENDON_ANGLES_DEG))
+        values["tendon_angles_deg"] = _free_angles(robot_description.load_robot(str(path)), pattern,
+                                                   float(values["tendon_radius"]))
     new = len(segments)
     segments.append(_table(values, f"segment {new}, added by `tdcr chain add`"))
     _drop_calibration(doc, path)
@@ -172,6 +175,24 @@ def run_add(args: argparse.Namespace) -> int:
           f"(in SITL: restart the sim with `tdcr sim stop && tdcr sim start --robot {path}`, then "
           f"`tdcr flash --env sim --segment {new} --robot {path}`), then `tdcr chain verify --robot {path}`")
     return 0
+
+
+def _free_angles(robot: Robot, pattern: list[float], radius: float) -> list[float | int]:
+    """The copied segment's tendon pattern turned to where its holes are farthest from every other
+    tendon's hole (they all pass through the base segment's disks), in whole degrees."""
+    existing = [(seg.tendon_radius, angle) for seg in robot.segments for angle in seg.tendon_angles]
+
+    def clearance(turn_deg: int) -> float:
+        return min(math.hypot(radius * math.cos(math.radians(a + turn_deg)) - r * math.cos(b),
+                              radius * math.sin(math.radians(a + turn_deg)) - r * math.sin(b))
+                   for a in pattern for r, b in existing)
+
+    def in_order(turn_deg: int) -> bool:  # the tendons keep their order around the backbone from 0 deg
+        turned = [(a + turn_deg) % 360.0 for a in pattern]
+        return turned == sorted(turned)
+
+    best = max(range(360), key=lambda turn: (round(clearance(turn), 9), in_order(turn), -turn))
+    return [_tidy((a + best) % 360.0) for a in pattern]
 
 
 def _tidy(degrees: float) -> float | int:

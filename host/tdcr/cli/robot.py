@@ -189,7 +189,10 @@ def _check_robot_matches(robot, link) -> None:
         if seg.tendon_count != 3:
             raise LinkError(f"{robot.source}: segment {k} has {seg.tendon_count} tendons; controllers drive 3")
         checks = [("length", seg.length, info.length), ("tendon_radius", seg.tendon_radius, info.tendon_radius)]
-        checks += [(f"tendon angle {i}", a, b) for i, (a, b) in enumerate(zip(seg.tendon_angles, info.tendon_angles))]
+        # Angles compared as directions: the firmware keeps -360..360 deg, the file 0..360.
+        checks += [(f"tendon angle {i} (deg)", math.degrees(a) % 360.0,
+                    math.degrees(a) % 360.0 + math.remainder(math.degrees(b - a), 360.0))
+                   for i, (a, b) in enumerate(zip(seg.tendon_angles, info.tendon_angles))]
         for what, ours, theirs in checks:
             if not math.isclose(ours, theirs, rel_tol=1e-3, abs_tol=1e-5):
                 raise LinkError(f"segment {k}: {what} is {ours:.6g} in {robot.source} but {theirs:.6g} on "
