@@ -27,7 +27,11 @@ max_push_force = 1200.0
 
 
 def _robot(segments: int, controllers: str = "") -> str:
-    return HEAD + SEGMENT * segments + controllers
+    # Each segment's tendons turned 40 deg from the previous one's: they run through the same
+    # disks and must not share holes.
+    turned = [SEGMENT.replace("max_curvature", f"tendon_angles_deg = {[a + 40 * k for a in (90, 210, 330)]}\n"
+                                               f"max_curvature") for k in range(segments)]
+    return HEAD + "".join(turned) + controllers
 
 
 def _error(text: str) -> str:
