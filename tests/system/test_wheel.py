@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from tdcr import __version__, protocol, sim
+from tdcr import __version__, paramtable, protocol, sim
 from tdcr.kinematics import Arc
 from tdcr.motion import KinematicModel
 from tdcr.robot import load_robot
@@ -107,7 +107,9 @@ def test_the_wheel_carries_the_generated_files_and_the_robots(installed):
     assert {"tdcr/_generated/tdcr.py", "tdcr/_generated/params.json", "tdcr/robots/prototype.toml",
             "tdcr/robots/extended.toml", "tdcr/cli/__init__.py"} <= names
     assert not [n for n in names if n.startswith(("tests/", "host/", "build/")) or "__pycache__" in n]
-    assert table["params"][0]["name"] == "SYSID" and len(table["params"]) == 71
+    # The packaged table is the firmware's own, as the checkout reads it from the sources.
+    assert [p["name"] for p in table["params"]] == [p.name for p in paramtable.table()]
+    assert table["params"][0]["name"] == "SYSID"
 
 
 def test_the_installed_tdcr_has_its_dialect_and_tables_and_no_checkout(installed, tmp_path):
@@ -127,7 +129,7 @@ def test_the_installed_tdcr_has_its_dialect_and_tables_and_no_checkout(installed
     site = installed["venv"] / "lib"
     assert pathlib.Path(package).is_relative_to(site) and root == "None"
     assert pathlib.Path(dialect).is_relative_to(site) and dialect.endswith("tdcr/_generated/tdcr.py")
-    assert table == "71 0..100"
+    assert table == f"{len(paramtable.table())} 0..100"
     # Parameter docs without a board or a checkout.
     described = installed_tdcr(installed, state, "param", "describe", "ACT2_REV")
     assert described.returncode == 0, described.stderr
