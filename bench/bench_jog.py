@@ -29,7 +29,8 @@ sys.path.insert(0, str(REPO / "bench"))
 from tdcr import protocol, sim  # noqa: E402
 from tdcr.errors import TdcrError  # noqa: E402
 from tdcr import robot as robot_description  # noqa: E402
-from tdcr.cli.jog_screen import JOG_LEAD, handle_key  # noqa: E402
+from tdcr.cli.jog_screen import handle_key  # noqa: E402
+from tdcr.cli.robot import JOG_LEAD_S as JOG_LEAD  # noqa: E402
 from tdcr.kinematics import Arc  # noqa: E402
 from tdcr.link import RobotLink  # noqa: E402
 from tdcr.motion import KinematicModel, Streamer, joint_move  # noqa: E402

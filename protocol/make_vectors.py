@@ -48,10 +48,14 @@ TYPICAL = {
                               dialect_hash=0x5324922A, length=0.22, tendon_radius=0.035,
                               tendon_angle=[1.5707964, 3.6651914, 5.7595863], length_min=[0.12, 0.12, 0.12],
                               length_max=[0.27, 0.27, 0.27], speed_max=0.0057, segment=1, segment_count=2,
-                              actuator_count=6, sections=7, build_flags=2, board="sim"),
+                              actuator_count=6, sections=7, build_flags=2, board="sim",
+                              queue_capacity=32, lead_max=2000),
     "TDCR_CONTROLLER_STATUS": dict(time_usec=3_600_000_123, tick=3_600_000, fault_flags=0x301,
-                                   loop_time_max=412, setpoints_accepted=180_000, setpoints_rejected=3,
-                                   loop_period=1000, loop_time_avg=87, state=4, reset_cause=3),
+                                   loop_time_max=412, setpoints_accepted=180_000, setpoints_rejected=3, setpoints_dropped=12,
+                                   loop_period=1000, loop_time_avg=87, state=4, reset_cause=3,
+                                   rx_crc_errors=2, rx_parser_drops=5, rx_overruns=17, can_errors=0,
+                                   events_dropped=1, tx_dropped=40, commander_system=255,
+                                   commander_component=191),
 }
 
 

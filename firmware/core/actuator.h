@@ -26,7 +26,23 @@ typedef struct {
     float cable_zero_mm;        /* cable length when the actuator is at position 0          */
     bool cable_reversed;        /* true: extending the actuator shortens the cable          */
     float home_duty;            /* |duty| used to drive into the retracted end stop         */
+    float follow_error_mm;      /* |reference - measured| beyond this ...                   */
+    uint32_t follow_error_us;   /* ... for this long: FAULT_FOLLOWING_ERROR                 */
+    float direction_duty;       /* driven at |duty| >= this, the counts must not go the other
+                                   way over any half of direction_us after the first ...    */
+    uint32_t direction_us;      /* ... and at stall_duty not stand still for twice this, else
+                                   FAULT_ENCODER_DIRECTION                                  */
 } actuator_config_t;
+
+/* A run of control ticks driven one way (direction plausibility, actuator.c). Times are the low
+ * 32 bits of the clock: only differences under 71 minutes are taken. */
+typedef struct {
+    int8_t direction;           /* +1 / -1 while driven at or above a duty, else 0          */
+    uint32_t since_us;          /* when the drive began, with the count then                */
+    int32_t start_count;
+    uint32_t window_us;         /* start of the current check window, with the count then   */
+    int32_t window_count;
+} actuator_drive_t;
 
 typedef struct {
     actuator_config_t config;
@@ -36,7 +52,11 @@ typedef struct {
     float duty;                 /* last output, -1..1                                       */
     bool driving;               /* |duty| >= stall_duty at the last step                    */
     uint64_t driving_since_us;
-    fault_mask_t faults;        /* FAULT_ENCODER_STALL / FAULT_ENCODER_JUMP seen by this actuator   */
+    bool following_far;         /* the following error is beyond its limit ...              */
+    uint64_t following_far_since_us; /* ... since this time                                 */
+    actuator_drive_t drive;     /* at direction_duty or more: must not count the wrong way  */
+    actuator_drive_t hard_drive; /* at stall_duty or more: must count its way at all        */
+    fault_mask_t faults;        /* faults seen by this actuator since the controller took them */
 } actuator_t;
 
 /* Start at the current raw encoder count (position 0, unhomed), reference there, output 0. */
@@ -51,12 +71,22 @@ void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
 
 /* Follow target_mm moving at target_velocity_mm_s (clamped to the soft limits, rate-limited
  * to speed_max) for dt_s seconds; returns the duty -1..1. Sets FAULT_ENCODER_STALL when
- * driving without motion and FAULT_STROKE_LIMIT when driving outward beyond a limit. */
+ * driving without motion, FAULT_STROKE_LIMIT when driving outward beyond a limit,
+ * FAULT_FOLLOWING_ERROR when the measured position stays too far from the reference and
+ * FAULT_ENCODER_DIRECTION when a drive does not move the encoder its way.
+ *
+ * Why the last two: a reversed encoder (ACTn_ENC_REV wrong, swapped A/B wires) reads the
+ * actuator moving away from the target while it moves toward it, so the PID drives harder and
+ * the actuator runs at full speed past the target; the measured position, which the stroke
+ * check trusts, goes the other way. Only the reference and the drive direction, which do not
+ * come from the encoder, reveal it. */
 float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
                        uint64_t now_us);
 
 /* Drive toward the retracted end stop at home_duty; returns true once it has stalled there
- * (no edge for stall_us), at which point the position is set to 0 and the output to 0. */
+ * (no edge for stall_us), at which point the position is set to 0 and the output to 0. Sets
+ * FAULT_ENCODER_DIRECTION when the encoder moves the other way (standing still is what the
+ * end stop looks like, so only a wrong-way count is a fault here). */
 bool actuator_home_step(actuator_t *act, uint64_t now_us);
 
 /* Stop: output 0, PID cleared, reference = measured position (so re-arming holds still). */

@@ -23,6 +23,8 @@ static const char *fault_name(fault_mask_t bit)
     case FAULT_HOMING_FAILED: return "homing failed";
     case FAULT_PARAM_STORE_WRITE: return "param save failed";
     case FAULT_ESTOP: return "E-STOP";
+    case FAULT_FOLLOWING_ERROR: return "following error";
+    case FAULT_ENCODER_DIRECTION: return "encoder direction";
     default: return "fault";
     }
 }
@@ -76,6 +78,11 @@ void controller_configure(controller_t *c, const controller_settings_t *settings
     for (uint8_t i = 0; i < count; i++) {
         actuator_configure(&c->actuators[i], &configs[i]);
     }
+    if (!c->settings.config_valid && controller_outputs_active(c)) {
+        /* Unreachable through PARAM_SET (what a rule ties is read-only while active), but
+         * never drive on an inconsistent configuration. */
+        controller_raise(c, FAULT_CONFIG_INVALID, "while driving");
+    }
 }
 
 void controller_init(controller_t *c, const controller_settings_t *settings,
@@ -99,6 +106,9 @@ void controller_init(controller_t *c, const controller_settings_t *settings,
 fault_mask_t controller_fault_flags(const controller_t *c)
 {
     fault_mask_t flags = c->faults;
+    if (!c->settings.config_valid) {
+        flags |= FAULT_CONFIG_INVALID;
+    }
     for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
         if (!c->homed[i]) {
             flags |= FAULT_NOT_HOMED;
@@ -160,12 +170,29 @@ controller_result_t controller_arm(controller_t *c, uint64_t now_us)
     if (c->settings.segment_base == 255) {
         return CTRL_DENIED_UNASSIGNED;
     }
+    if (!c->settings.config_valid) {
+        return CTRL_DENIED_CONFIG;
+    }
     if (controller_fault_flags(c) & FAULT_NOT_HOMED) {
         return CTRL_DENIED_NOT_HOMED;
+    }
+    /* Arming holds the measured positions, but the reference is clamped to the soft limits: an
+     * actuator beyond one (limits changed while disarmed) would drive to it with no setpoint. */
+    for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
+        const actuator_config_t *cfg = &c->actuators[i].config;
+        float at = actuator_position_mm(&c->actuators[i]);
+        float band = c->settings.in_position_mm;
+        if (at < cfg->min_mm - band || at > cfg->max_mm + band) {
+            events_post(EVENT_WARNING, "arm refused: ACT%u at %.1f mm, limits %.1f..%.1f",
+                        (unsigned)(i + 1), (double)at, (double)cfg->min_mm, (double)cfg->max_mm);
+            events_post(EVENT_WARNING, "remedy: home again, or fix STROKE_MIN/MAX");
+            return CTRL_DENIED_LIMITS;
+        }
     }
     stop_outputs(c);                 /* PID reset, references = measured positions */
     hold_measured(c, now_us);
     c->last_setpoint_us = now_us;
+    c->plan_end_us = now_us;
     c->watchdog_holding = false;
     c->streaming = false;
     c->state = CTRL_ARMED;
@@ -195,6 +222,9 @@ controller_result_t controller_home(controller_t *c, int segment, home_method_t 
     if (segment < -1 || segment >= c->segment_count ||
         (method != HOME_END_STOP && method != HOME_CURRENT)) {
         return CTRL_INVALID_ARGUMENT;
+    }
+    if (!c->settings.config_valid) {
+        return CTRL_DENIED_CONFIG;
     }
     uint8_t mask = 0;
     for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
@@ -230,12 +260,25 @@ controller_result_t controller_home(controller_t *c, int segment, home_method_t 
     return CTRL_OK;
 }
 
-void controller_estop(controller_t *c, uint64_t now_us)
+static void estop(controller_t *c, uint64_t now_us, const char *why)
 {
     stop_outputs(c);
     hold_measured(c, now_us);
-    controller_raise(c, FAULT_ESTOP, "commanded");
+    controller_raise(c, FAULT_ESTOP, why);
     c->state = CTRL_ESTOP;
+}
+
+void controller_estop(controller_t *c, uint64_t now_us)
+{
+    estop(c, now_us, "commanded");
+}
+
+void controller_estop_input(controller_t *c, bool asserted, uint64_t now_us)
+{
+    if (asserted && !(c->estop_input && c->state == CTRL_ESTOP)) {
+        estop(c, now_us, "hardware input");
+    }
+    c->estop_input = asserted;
 }
 
 bool controller_clear_faults(controller_t *c, fault_mask_t mask)
@@ -246,6 +289,11 @@ bool controller_clear_faults(controller_t *c, fault_mask_t mask)
     c->faults &= ~mask;
     if (!c->settings.config_valid) {
         c->faults |= FAULT_CONFIG_INVALID;   /* its cause is still there */
+    }
+    if (c->estop_input) {
+        c->faults |= FAULT_ESTOP;            /* the button is still pressed: stay stopped */
+        events_post(EVENT_WARNING, "E-STOP input still asserted: release it first");
+        return false;
     }
     if (c->state == CTRL_FAULT || c->state == CTRL_ESTOP) {
         enter(c, CTRL_DISARMED);
@@ -261,6 +309,24 @@ static controller_result_t reject(controller_t *c, const char *why, int segment)
     events_post(EVENT_WARNING, "seg %d setpoint rejected: %s", segment, why);
     controller_raise(c, FAULT_SETPOINT_INVALID, NULL);
     return CTRL_REJECTED;
+}
+
+/* A setpoint whose timing, not its content, is wrong: it arrived after SP_LATE_MAX_MS past its
+ * time (a stalled host or link: its target is history) or finds the queue full (the host ran
+ * ahead of the controller's clock). Ignoring it moves nothing; the queued plan and, when the
+ * host stays away, the watchdog decide what happens. So it is counted and reported (once a
+ * second at most), not latched: a fault would e-stop a robot that only had a late packet. */
+#define DROP_REPORT_US 1000000u
+
+static controller_result_t drop(controller_t *c, const char *why, int segment, uint64_t now_us)
+{
+    c->setpoints_dropped++;
+    if (c->drop_reported_us == 0 || now_us - c->drop_reported_us >= DROP_REPORT_US) {
+        c->drop_reported_us = now_us;
+        events_post(EVENT_WARNING, "seg %d setpoint dropped: %s (%lu so far)", segment, why,
+                    (unsigned long)c->setpoints_dropped);
+    }
+    return CTRL_DROPPED;
 }
 
 controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t seq,
@@ -280,7 +346,7 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
         return reject(c, "time too far ahead", robot_segment);
     }
     if (time_us + c->settings.late_max_us < now_us) {
-        return reject(c, "time too far in the past", robot_segment);
+        return drop(c, "too late", robot_segment, now_us);
     }
     setpoint_t sp = {.time_us = time_us, .velocity_valid = velocity_mm_s != NULL};
     const uint8_t first = (uint8_t)(segment * ACTUATORS_PER_SEGMENT);
@@ -321,11 +387,13 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
         return reject(c, "length outside the cable limits", robot_segment);
     }
     if (r == SETPOINT_REJECTED_FULL) {
-        return reject(c, "queue full", robot_segment);
+        return drop(c, "queue full", robot_segment, now_us);
     }
     c->setpoint_seq[segment] = seq;
     c->setpoints_accepted++;
     c->last_setpoint_us = now_us;
+    const uint64_t due_us = setpoint_queue_last(q)->time_us;  /* as queued: a late one is due now */
+    c->plan_end_us = due_us > c->plan_end_us ? due_us : c->plan_end_us;
     c->streaming = true;
     if (c->watchdog_holding) {
         c->watchdog_holding = false;
@@ -336,12 +404,22 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
 
 /* ---- the tick ---- */
 
+/* Since when the host has been silent: its newest setpoint's arrival or, when later, the time
+ * its plan ends (the latest point it queued). A host streams ahead of time (as much as the
+ * queue holds, for a planned motion), so a host that stalls for a moment (design.md 7.5:
+ * 250 ms) leaves a plan that goes on; the watchdog counts from where that plan ends. */
+static uint64_t silent_since(const controller_t *c)
+{
+    return c->plan_end_us > c->last_setpoint_us ? c->plan_end_us : c->last_setpoint_us;
+}
+
 static void run_armed(controller_t *c, uint64_t now_us, float dt_s)
 {
-    uint64_t quiet = now_us - c->last_setpoint_us;
+    uint64_t since = silent_since(c);
+    uint64_t quiet = now_us > since ? now_us - since : 0;
     /* Armed by one command and moved by the next (`tdcr arm`, then `tdcr move`): until the first
      * setpoint the controller holds its position for ARM_IDLE_MS; once a stream has started,
-     * a gap of WDG_TIMEOUT_MS means the host is gone. */
+     * a gap of WDG_TIMEOUT_MS past the end of the plan means the host is gone. */
     uint32_t timeout_us = c->streaming ? c->settings.watchdog_timeout_us : c->settings.arm_idle_us;
     if (!c->watchdog_holding && quiet > timeout_us) {
         /* Host silent: stop where the target is now and wait a little for it to return. */

@@ -1,8 +1,10 @@
 """Provisioning: the identity, geometry and cable-mapping parameters a controller needs, set, verified and saved.
 
-One function, provision(), used by `tdcr flash`, `tdcr chain verify` (through differences())
-and the sim launcher. The values come from the robot description only (docs/robot.md says
-which and why), in the firmware's units: mm, mm/s, degrees.
+provision() gives one controller its parameters (used by the sim launcher, and by `tdcr chain
+verify` through differences()); provision_board() finds the board on a connection first and
+reboots it when its new controller index needs that (`tdcr provision`, and `tdcr flash` after
+uploading). The values come from the robot description only (docs/robot.md says which and why),
+in the firmware's units: mm, mm/s, degrees.
 """
 
 from __future__ import annotations
@@ -11,7 +13,9 @@ import math
 import struct
 from dataclasses import dataclass
 
-from tdcr.errors import ParamError, RobotFileError
+from typing import Callable
+
+from tdcr.errors import LinkError, ParamError, RobotFileError, TdcrError
 from tdcr.link import Param, ParamClient
 from tdcr.robot import TENDONS_PER_CONTROLLER_SEGMENT, ControllerConfig, Robot
 
@@ -84,10 +88,15 @@ def controller_parameters(robot: Robot, config: ControllerConfig | int) -> dict[
         "ACT_COUNT": config.actuators,
         "STROKE_MIN": 0.0,
         "STROKE_MAX": stroke_mm,
+        # The firmware refuses SPEED_MAX above SPEED_RATED: the rating first.
+        "SPEED_RATED": act.max_speed * 1e3,
         "SPEED_MAX": act.max_speed * 1e3,
     }
+    # The boards get the file's [[segments]] as written; a [calibration] is the host's alone
+    # (docs/robot.md), so a calibrated file provisions exactly as its nominal one.
+    segments = robot.nominal_segments
     for j, k in enumerate(config.segments):
-        seg = robot.segments[k]
+        seg = segments[k]
         if seg.tendon_count != TENDONS_PER_CONTROLLER_SEGMENT:
             raise RobotFileError(f"{robot.source}: segment {k} has {seg.tendon_count} tendons; a controller "
                                  f"drives {TENDONS_PER_CONTROLLER_SEGMENT} per segment")
@@ -98,7 +107,7 @@ def controller_parameters(robot: Robot, config: ControllerConfig | int) -> dict[
             values[f"SEG{j + 1}_ANG{t + 1}"] = math.degrees(angle) % 360.0
         values[f"SEG{j + 1}_SECTIONS"] = seg.sections
         # A cable ending at segment k runs straight through segments 0..k at home.
-        straight_mm = sum(s.length for s in robot.segments[:k + 1]) * 1e3
+        straight_mm = sum(s.length for s in segments[:k + 1]) * 1e3
         for t in range(TENDONS_PER_CONTROLLER_SEGMENT):
             n = j * TENDONS_PER_CONTROLLER_SEGMENT + t + 1
             # Firmware: cable = CABLE0 + sign * position, position 0 at the retracted end stop.
@@ -147,6 +156,30 @@ def _order(changes: list[Change]) -> list[Change]:
     return sorted(changes, key=lambda c: c.name == "SEG_INDEX")
 
 
+def _set_all(params: ParamClient, changes: list[Change], current: dict[str, Param]) -> None:
+    """Set every change. The firmware refuses a write that breaks a cross-check with the values it
+    has (STROKE_MIN < STROKE_MAX, SPEED_MAX <= SPEED_RATED, ...), which depends on the order: a
+    refused one is tried again after the others, as long as a pass makes progress. SEG_INDEX
+    stays last (see _order): only a board with everything else set claims its segment."""
+    pending = [change for change in changes if change.name != "SEG_INDEX"]
+    last = [change for change in changes if change.name == "SEG_INDEX"]
+    while pending or last:
+        if not pending:
+            pending, last = last, []
+        refused: list[tuple[Change, ParamError]] = []
+        for change in pending:
+            try:
+                params.set(change.name, change.new, current[change.name].type)
+            except ParamError as exc:
+                refused.append((change, exc))
+        if len(refused) == len(pending):
+            exc = refused[0][1]
+            raise ParamError(f"{exc} (parameters of the stroke, cable mapping, limits and segment "
+                             f"index only change while disarmed, and the controller refuses values "
+                             f"that break its cross-checks: see its STATUSTEXT, `tdcr status`)") from None
+        pending = [change for change, _ in refused]
+
+
 def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int, save: bool = True,
               dry_run: bool = False) -> Report:
     """Give one controller everything the robot description says it needs.
@@ -168,13 +201,10 @@ def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int,
                          f"(reflash it with `tdcr flash --segment {config.segments[0]}`)")
     changes = _order(differences(current, wanted))
     if dry_run:
-        return Report(config.index, config.segments, tuple(changes), 0, False, dry_run=True)
-    for change in changes:
-        try:
-            params.set(change.name, change.new, current[change.name].type)
-        except ParamError as exc:
-            raise ParamError(f"{exc} (parameters of the stroke, cable direction and segment index "
-                             f"only change while disarmed: disarm first)") from None
+        # Read, not written: the parameters that already have the robot file's values.
+        return Report(config.index, config.segments, tuple(changes), len(wanted) - len(changes), False,
+                      dry_run=True)
+    _set_all(params, changes, current)
     after = params.list() if changes else current
     wrong = differences(after, wanted)
     if wrong:
@@ -184,3 +214,94 @@ def provision(params: ParamClient, robot: Robot, config: ControllerConfig | int,
         # Even with nothing changed: values set earlier without a save would be lost at reboot.
         params.save()
     return Report(config.index, config.segments, tuple(changes), len(wanted), save)
+
+
+# -- a board on a connection -------------------------------------------------------------------
+
+MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN = 246
+
+
+class ProvisionError(TdcrError):
+    """The board found is not one this host can give an identity (another dialect, no answer after a reboot)."""
+
+
+def _board_on(found, config: ControllerConfig):
+    """The board to provision on a link: the only one there, else the unassigned one or ours."""
+    boards = found.controllers
+    if len(boards) > 1:
+        boards = [c for c in boards if c.unassigned or c.index is None] or \
+                 [c for c in boards if c.index == config.index]
+    if not boards:
+        raise LinkError(f"no heartbeat on {', '.join(c.connection for c in found.channels)}: is the board "
+                        f"powered and is this its MAVLink port?")
+    if len(boards) > 1:
+        raise LinkError(f"{len(boards)} candidate boards answer ({', '.join(c.label for c in boards)}): "
+                        f"connect only the board to provision")
+    board = boards[0]
+    if board.identity_error:
+        raise LinkError(board.identity_error)
+    return board
+
+
+def provision_board(connection: str, robot: Robot, config: ControllerConfig, timeout: float,
+                    allow_reboot: bool, dry_run: bool = False,
+                    say: Callable[[str], None] = print) -> Report:
+    """Find the one board to provision on `connection` and give it controller `config`'s
+    parameters (provision()); with allow_reboot, reboot it once when CTRL_INDEX or ACT_COUNT
+    changed and check that it answers under its new identity. `say` gets each line of progress."""
+    from tdcr import inventory  # the survey's link stack; the parameter maths above needs none of it
+
+    with inventory.survey([connection], timeout=timeout) as found:
+        board = _board_on(found, config)
+        if board.dialect_ok is False:
+            raise ProvisionError(f"{board.label} speaks another dialect: it runs firmware built from another "
+                                 f"protocol/tdcr.xml; flash it with this version (`tdcr flash --segment "
+                                 f"{config.segments[0]}`)")
+        info = board.segments[0]
+        say(f"found {board.label}: {'unassigned' if board.unassigned else 'segments ' + ','.join(map(str, board.segment_numbers))}, "
+            f"board {info.board}, firmware {info.firmware_version_text}")
+        report = provision(board.params(), robot, config, dry_run=dry_run)
+        for line in report.lines():
+            say(line)
+        # A sim board takes CTRL_INDEX and ACT_COUNT from its command line, not from a reboot.
+        reboot = bool(report.reboot_needed) and allow_reboot and not dry_run and not board.is_sim
+        if reboot:
+            board.commands().send(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, [1])
+            say(f"rebooted it so that {', '.join(report.reboot_needed)} take effect")
+        elif report.reboot_needed and board.is_sim and not dry_run:
+            say(f"  a sim board takes {', '.join(report.reboot_needed)} from `tdcr sim start`: restart the sim "
+                f"for this robot file")
+    if reboot:
+        with inventory.survey([connection], timeout=timeout) as found:
+            mine = found.of_index(config.index)
+            if len(mine) != 1 or mine[0].segment_numbers != config.segments:
+                raise ProvisionError(f"after the reboot controller {config.index} does not answer on {connection} "
+                                     f"with segments {config.segments}; run `tdcr scan --connect {connection}`")
+    return report
+
+
+def connection_on_can_bus(bus: str, say: Callable[[str], None] = print) -> str:
+    """The connection of the one board to provision on a CAN bus (node=all): the one without a
+    node id, which gets the lowest free one (kept in its flash) so it can be provisioned over
+    MAVLink; on a bus of one board, that board."""
+    from tdcr.can import framing, nodes  # python-can only for CAN
+
+    handle = nodes.open_bus(bus)
+    try:
+        found = nodes.scan(handle)
+    finally:
+        handle.close()
+    fresh = [uid for uid, node in found.items() if node == framing.NODE_UNASSIGNED]
+    if len(fresh) > 1:
+        raise ProvisionError(f"{len(fresh)} boards without a CAN node id on {bus} ({', '.join(u.hex() for u in fresh)}): "
+                             f"have only one of them new on the bus, or give ids with "
+                             f"`tdcr scan --connect {bus} --assign` and pass --connect {bus.replace('node=all', 'node=N')}")
+    if not fresh:
+        if len(found) == 1:  # reflashing a board that kept its node id
+            return nodes.node_connection(bus, next(iter(found.values())))
+        raise ProvisionError(f"every board on {bus} already has a node id, so which one is meant is unknown: "
+                             f"pass its own connection, e.g. --connect {bus.replace('node=all', 'node=N')} "
+                             f"(`tdcr scan --connect {bus}` lists them)")
+    node = nodes.assign_nodes(bus)[fresh[0]]
+    say(f"gave the new board (uid {fresh[0].hex()}) CAN node id {node}")
+    return nodes.node_connection(bus, node)

@@ -14,9 +14,9 @@ import subprocess
 import sys
 import time
 
+from tdcr import checkout
 from tdcr.errors import TdcrError
 
-REPO = pathlib.Path(__file__).resolve().parents[2]
 SIM_ENV = "sim"
 FIRST_PORT = 14561  # one UDP port per controller, counting up; ports in use are skipped
 CAN_CHANNEL = "vcan0"  # the bus simulator serves any channel name; this one reads like Linux's
@@ -41,6 +41,7 @@ class SimController:
     log: str
     bus: str = "udp"  # "udp": its own UDP port; "can": on the simulated bus at `port`
     node: int = 0     # CAN node id, 0 while unassigned (CAN_NODE_ID)
+    plant_log: str = ""  # the plant's true positions (read_plant_log), "" when not logged
 
     @property
     def uid(self) -> bytes:
@@ -78,11 +79,96 @@ class SimState:
     time_scale: float
     controllers: tuple[SimController, ...]
     bus: SimBus | None = None  # the CAN bus simulator, None on UDP
+    binary: str = ""  # the sim firmware the controllers run (how `stop` knows their processes)
 
     @property
     def connections(self) -> list[str]:
         """Connection strings of the controllers that can be reached (on CAN: those with a node id)."""
         return [c.connection for c in self.controllers if c.connection]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantLog:
+    """What a sim controller's plant really did (`tdcr-sim --plant-log`), for judging tests on
+    the truth rather than on what the firmware reports.
+
+    time_us is the controller's clock (the one TDCR_CABLE_STATE.time_usec and the setpoints use);
+    output_mm[k, i] the true output position of actuator channel i (mm from its retracted hard
+    stop: what moves the cable), duty[k, i] the duty the plant was driven with (0 while the
+    firmware holds the drivers disabled).
+    """
+
+    time_us: "numpy.ndarray"
+    output_mm: "numpy.ndarray"
+    duty: "numpy.ndarray"
+
+    def between(self, start_us: float, end_us: float = float("inf")) -> "PlantLog":
+        """The samples with start_us <= time_us <= end_us."""
+        keep = (self.time_us >= start_us) & (self.time_us <= end_us)
+        return PlantLog(self.time_us[keep], self.output_mm[keep], self.duty[keep])
+
+    def at(self, time_us: float) -> "numpy.ndarray":
+        """Output positions (mm) of the last sample at or before time_us."""
+        import numpy as np
+        k = int(np.searchsorted(self.time_us, time_us, side="right")) - 1
+        if k < 0:
+            raise SimError(f"the plant log starts at {self.time_us[0] if len(self.time_us) else '-'} us, "
+                           f"after {time_us:.0f} us")
+        return self.output_mm[k]
+
+    def max_change(self, since_us: float | None = None) -> "numpy.ndarray":
+        """Per channel, the largest |position - position at since_us| from then on (mm): how far
+        anything moved; since_us None = from the first sample."""
+        import numpy as np
+        part = self.between(self.time_us[0] if since_us is None else since_us)
+        if len(part.time_us) == 0:
+            return np.zeros(self.output_mm.shape[1])
+        start = self.at(part.time_us[0] if since_us is None else since_us)
+        return np.max(np.abs(part.output_mm - start), axis=0)
+
+    def first_driven_us(self, channel: int, since_us: float = 0.0) -> float | None:
+        """Controller time of the first sample from since_us on with a non-zero duty on channel."""
+        part = self.between(since_us)
+        driven = part.duty[:, channel] != 0
+        return float(part.time_us[driven.argmax()]) if driven.any() else None
+
+    def last_driven_us(self, since_us: float = 0.0) -> float | None:
+        """Controller time of the last sample from since_us on with any non-zero duty."""
+        part = self.between(since_us)
+        driven = (part.duty != 0).any(axis=1)
+        return float(part.time_us[len(driven) - 1 - driven[::-1].argmax()]) if driven.any() else None
+
+
+def read_plant_log(path: str | os.PathLike) -> PlantLog:
+    """Parse a plant log (a partial last line, from a sim still writing, is left out)."""
+    import numpy as np
+    text = pathlib.Path(path).read_text()
+    lines = [line for line in text.splitlines(keepends=True) if line and not line.startswith("#")]
+    if not lines or not lines[0].startswith("time_us"):
+        raise SimError(f"{path} is not a plant log (no time_us header)")
+    channels = lines[0].count("out")
+    rows = [line for line in lines[1:] if line.endswith("\n")]
+    data = np.loadtxt(rows, delimiter=",", ndmin=2) if rows else np.zeros((0, 1 + 2 * channels))
+    return PlantLog(data[:, 0], data[:, 1:1 + channels], data[:, 1 + channels:1 + 2 * channels])
+
+
+def plant_log(controller: SimController, covering_us: float | None = None,
+              timeout_s: float = 5.0) -> PlantLog:
+    """The plant log of a controller started with plant_log=True; with covering_us, wait until it
+    reaches that controller time (the sim flushes every 20 ms of its time)."""
+    if not controller.plant_log:
+        raise SimError(f"sim controller {controller.index} was started without a plant log "
+                       f"(sim.start(..., plant_log=True) or `tdcr sim start --plant-log`)")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        log = read_plant_log(controller.plant_log)
+        if covering_us is None or (len(log.time_us) and log.time_us[-1] >= covering_us):
+            return log
+        if time.monotonic() > deadline:
+            last = log.time_us[-1] if len(log.time_us) else None
+            raise SimError(f"the plant log of sim controller {controller.index} ends at {last} us, "
+                           f"not {covering_us:.0f} us, after {timeout_s:g} s")
+        time.sleep(0.02)
 
 
 def sim_uid(index: int) -> bytes:
@@ -97,36 +183,55 @@ def can_connection(port: int, node: int, channel: str = CAN_CHANNEL) -> str:
 def state_dir() -> pathlib.Path:
     """Where the running sim is recorded and the controllers' flash files live.
 
-    TDCR_SIM_DIR overrides it (tests use their own); the default is per checkout, so the
-    commands of one checkout find its sim and never another's.
+    TDCR_SIM_DIR overrides it (tests and `make demo` use their own). The default is per user,
+    $XDG_STATE_HOME/tdcr/sim (~/.local/state/tdcr/sim), so that every tdcr of the user, a
+    checkout's or one installed from the wheel, finds the sim the other started.
     """
-    return pathlib.Path(os.environ.get("TDCR_SIM_DIR", REPO / "build" / "sim"))
+    override = os.environ.get("TDCR_SIM_DIR")
+    if override:
+        return pathlib.Path(override)
+    xdg = os.environ.get("XDG_STATE_HOME", "")
+    base = pathlib.Path(xdg) if os.path.isabs(xdg) else pathlib.Path.home() / ".local" / "state"  # the XDG
+    return base / "tdcr" / "sim"  # spec: a relative XDG_STATE_HOME is invalid and ignored
 
 
 def _state_file() -> pathlib.Path:
     return state_dir() / "state.json"
 
 
-def sim_binary() -> pathlib.Path:
-    """The sim firmware program, built by `pio run -e sim` (TDCR_SIM_BINARY overrides)."""
-    override = os.environ.get("TDCR_SIM_BINARY")
-    return pathlib.Path(override) if override else REPO / ".pio" / "build" / SIM_ENV / "program"
+NO_BINARY = ("this tdcr runs without a checkout, so it cannot build the sim firmware: give a built one "
+             "with `tdcr sim start --binary PATH` or TDCR_SIM_BINARY=PATH (a checkout's `make sim` builds "
+             "it as .pio/build/sim/program)")
 
 
-def build_sim_binary() -> pathlib.Path:
-    """Build the sim firmware with PlatformIO through the offline core, as `make sim` does."""
-    if os.environ.get("TDCR_SIM_BINARY"):
-        return sim_binary()
+def sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path | None:
+    """The sim firmware program: `binary` if given, else $TDCR_SIM_BINARY, else the checkout's
+    `pio run -e sim` output; None without any of them (an installed tdcr)."""
+    explicit = binary or os.environ.get("TDCR_SIM_BINARY")
+    if explicit:
+        return pathlib.Path(explicit)
+    root = checkout.root()
+    return root / ".pio" / "build" / SIM_ENV / "program" if root is not None else None
+
+
+def build_sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path:
+    """The sim firmware to run: a given one as it is, else built from the checkout with
+    PlatformIO through the offline core, as `make sim` does."""
+    if binary or os.environ.get("TDCR_SIM_BINARY"):
+        return sim_binary(binary)
+    root = checkout.root()
+    if root is None:
+        raise SimError(NO_BINARY)
     python = sys.executable
     pio = pathlib.Path(python).with_name("pio")
     env = dict(os.environ)
     if os.environ.get("PIO_ONLINE") != "1":
-        env.setdefault("PLATFORMIO_CORE_DIR", str(REPO / ".pio-core"))
-        prep = subprocess.run([python, str(REPO / "tools" / "pio_offline.py")], env=env)
+        env.setdefault("PLATFORMIO_CORE_DIR", str(root / ".pio-core"))
+        prep = subprocess.run([python, str(root / "tools" / "pio_offline.py")], env=env)
         if prep.returncode != 0:
             raise SimError("preparing the offline PlatformIO core failed (see above)")
     result = subprocess.run(
-        [str(pio), "run", "-s", "-e", SIM_ENV, "-d", str(REPO)],
+        [str(pio), "run", "-s", "-e", SIM_ENV, "-d", str(root)],
         env=env, capture_output=True, text=True,
     )
     if result.returncode != 0:
@@ -145,7 +250,7 @@ def read_state() -> SimState | None:
             SimController(**{**c, "segments": tuple(c["segments"])}) for c in data["controllers"]
         )
         bus = SimBus(**data["bus"]) if data.get("bus") else None
-        return SimState(data["robot"], float(data["time_scale"]), controllers, bus)
+        return SimState(data["robot"], float(data["time_scale"]), controllers, bus, str(data.get("binary", "")))
     except (ValueError, KeyError, TypeError) as exc:
         raise SimError(f"{path} is not a sim state file ({exc}); delete it and start again")
 
@@ -171,6 +276,20 @@ def _alive(pid: int) -> bool:
         return done == 0
     except ChildProcessError:
         return True
+
+
+# The sim controllers and the bus simulator stand in for hardware that has CPUs of its own: on a
+# loaded host (a CI runner, a laptop with a browser open) they must not queue behind unrelated
+# work, or the simulation becomes the weak link instead of the host tool under test (which keeps
+# the default priority). Raised where allowed (root, CAP_SYS_NICE), else left as they are.
+HARDWARE_NICENESS = -5
+
+
+def _run_as_hardware(pid: int) -> None:
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, HARDWARE_NICENESS)
+    except (OSError, AttributeError):  # not permitted, or no setpriority (Windows)
+        pass
 
 
 def _port_free(port: int) -> bool:
@@ -227,19 +346,23 @@ def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
 def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
           fresh: bool = False, first_port: int = FIRST_PORT, extra_args: tuple[str, ...] = (),
           timeout_s: float = 10.0, assign: bool = True, bus: str = "udp",
-          can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0) -> SimState:
+          can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0,
+          plant_log: bool = False, binary: str | os.PathLike | None = None) -> SimState:
     """Start one sim controller per controller of the robot and wait until each answers.
 
     bus="udp": each controller on its own UDP port. bus="can": a bus simulator (tdcr.can.busim,
     at CAN_BITRATE x time_scale, so the bus load is what the real bus would carry) with every
     controller on it, waiting until each announces its unique id; can_drop_rate and
-    can_corrupt_rate inject faults per received frame (seeded with `seed`).
+    can_corrupt_rate inject faults per received frame (seeded with `seed`). binary: the sim
+    firmware to run (default: $TDCR_SIM_BINARY, else built from the checkout).
 
     Flash files persist in the state folder, so identities and saved parameters survive a
     stop/start like a power cycle; fresh=True deletes them first (factory-fresh boards).
     assign=True then gives each controller the identity and geometry of the robot file, as
     `tdcr flash --env sim` would (a no-op when its flash already has them); assign=False leaves
     fresh boards unassigned, for rehearsing the flashing of real ones.
+    plant_log=True makes each controller write its plant's true positions (controllerN.plant.csv
+    in the state folder, SimController.plant_log; read them with plant_log()).
     """
     if not time_scale > 0:
         raise SimError(f"--time-scale must be > 0, got {time_scale}")
@@ -249,9 +372,14 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
     if existing is not None and (any(_alive(c.pid) for c in existing.controllers)
                                  or (existing.bus is not None and _alive(existing.bus.pid))):
         raise SimError("a sim is already running (see `tdcr sim status`); stop it with `tdcr sim stop`")
-    binary = build_sim_binary()
+    binary = build_sim_binary(binary)
     if not binary.is_file():
-        raise SimError(f"sim firmware {binary} is missing; build it with `make sim`")
+        raise SimError(f"sim firmware {binary} does not exist: build it with `make sim` in a checkout "
+                       f"(.pio/build/sim/program)")
+    if not os.access(binary, os.X_OK):
+        raise SimError(f"sim firmware {binary} is not executable (chmod +x it, or give the built "
+                       f".pio/build/sim/program)")
+    binary = binary.resolve()
     folder = state_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -269,15 +397,18 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
         if fresh and flash.exists():
             flash.unlink()
         log = folder / f"controller{index}.log"
+        truth = folder / f"controller{index}.plant.csv" if plant_log else None
         link = ["--can", f"127.0.0.1:{port}:{sim_bus.channel}"] if sim_bus else ["--port", str(port)]
         args = [str(binary), "--index", str(index), "--actuators", str(actuators),
                 *link, "--time-scale", repr(time_scale), "--seed", str(seed + index),
-                "--flash", str(flash), *extra_args]
+                "--flash", str(flash), *(["--plant-log", str(truth)] if truth else []), *extra_args]
         with open(log, "wb") as log_file:
             proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True)
-        controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log), bus))
-    state = SimState(robot_label, time_scale, tuple(controllers), sim_bus)
+        _run_as_hardware(proc.pid)
+        controllers.append(SimController(index, actuators, segments, port, proc.pid, str(flash), str(log), bus,
+                                         plant_log=str(truth) if truth else ""))
+    state = SimState(robot_label, time_scale, tuple(controllers), sim_bus, str(binary))
     _write_state(state)
     if sim_bus is not None:
         state = _wait_on_bus(state, timeout_s)
@@ -309,6 +440,7 @@ def _start_bus(folder: pathlib.Path, time_scale: float, seed: int, drop_rate: fl
     with open(log, "wb") as log_file:
         proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
+    _run_as_hardware(proc.pid)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         found = re.search(r"on 127\.0\.0\.1:(\d+)", log.read_text(errors="replace"))
@@ -384,13 +516,15 @@ def _write_state(state: SimState) -> None:
     tmp.replace(_state_file())
 
 
-def _is_sim_process(pid: int) -> bool:
+def _is_sim_process(pid: int, binary: str) -> bool:
     """Guard against signalling an unrelated process that reused a recorded pid."""
     try:
         cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0]
     except OSError:
         return False
-    return pathlib.Path(cmdline.decode(errors="replace")).name == sim_binary().name
+    # A state file from before binaries were recorded: the checkout's build is named "program".
+    name = pathlib.Path(binary).name if binary else "program"
+    return pathlib.Path(cmdline.decode(errors="replace")).name == name
 
 
 def _is_bus_process(pid: int) -> bool:
@@ -416,7 +550,7 @@ def stop(timeout_s: float = 5.0) -> list[SimController]:
         return []
     stopped = []
     for c in state.controllers:
-        if _alive(c.pid) and _is_sim_process(c.pid):
+        if _alive(c.pid) and _is_sim_process(c.pid, state.binary):
             os.kill(c.pid, signal.SIGTERM)
             stopped.append(c)
     _wait_or_kill([c.pid for c in stopped], timeout_s)

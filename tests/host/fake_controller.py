@@ -55,7 +55,8 @@ class FakeController:
                  time_scale: float = 1.0, clock_offset: float = 123.0, speed_max: float = 0.0057,
                  stroke: float = 0.150, home_position: float = 0.075, heartbeat_hz: float = 10.0,
                  telemetry_hz: float = 50.0, watchdog: float = 0.7, arm_idle: float = 30.0,
-                 home_time: float = 0.05,
+                 home_time: float = 0.05, queue_capacity: int = 32, lead_max: float = 2.0,
+                 late_max: float = 0.5,
                  homed: bool = False, board: str = "fake", nominals: tuple[float, ...] | None = None):
         self.component = USER1 + index
         self.system_id = system_id
@@ -71,6 +72,11 @@ class FakeController:
         self.watchdog = watchdog
         # Armed but no setpoint yet: it holds this long (ARM_IDLE_MS), as the firmware does.
         self.arm_idle = arm_idle
+        # The setpoint checks of firmware/core/controller.c: queue length, SP_LEAD_MAX_MS and
+        # SP_LATE_MAX_MS (controller s).
+        self.queue_capacity = queue_capacity
+        self.lead_max = lead_max
+        self.late_max = late_max
         self._streaming = False
         self.home_time = home_time
         self.board = board
@@ -86,6 +92,8 @@ class FakeController:
         self.saved_params: dict | None = None
         # Test switches.
         self.ack_override: dict[int, int] = {}  # command -> MAV_RESULT to answer instead
+        self.refusal_text: dict[int, str] = {}  # command -> STATUSTEXT sent before its ACK
+        self.ack_to: tuple[int, int] | None = None  # address ACKs to this host, not the sender
         self.drop_commands = 0  # ignore this many COMMAND_LONGs (lost packets)
         self.drop_identity_requests = 0  # ignore this many requests for TDCR_SEGMENT_INFO
         self.telemetry_pause_after_home = 0.0  # s without heartbeats or telemetry after a HOME ack
@@ -99,6 +107,7 @@ class FakeController:
         self.commands: list[tuple[int, tuple]] = []
         self.setpoints: list = []
         self.rejected = 0
+        self.dropped = 0
         self.accepted = 0
 
         self._mav = protocol.new_link(system_id, self.component)
@@ -142,7 +151,11 @@ class FakeController:
 
     def now(self) -> float:
         """Controller clock, s."""
-        return self.clock_offset + self.time_scale * (time.monotonic() - self._start)
+        return self.clock_at(time.monotonic())
+
+    def clock_at(self, host: float) -> float:
+        """Controller clock (s) at a host time.monotonic() value."""
+        return self.clock_offset + self.time_scale * (host - self._start)
 
     # -- wire ------------------------------------------------------------------------------------
     def _send(self, msg) -> None:
@@ -192,8 +205,8 @@ class FakeController:
 
     def _status(self):
         return self._mav.tdcr_controller_status_encode(
-            int(self.now() * 1e6), 0, self.faults, 50, self.accepted, self.rejected, 1000, 20,
-            self.state, 0)
+            int(self.now() * 1e6), 0, self.faults, 50, self.accepted, self.rejected, self.dropped,
+            1000, 20, self.state, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def _segment_info(self, seg: FakeSegment):
         lo = [seg.nominal - self.home_position] * 3
@@ -201,10 +214,11 @@ class FakeController:
         return self._mav.tdcr_segment_info_encode(
             [0x1000 + self.component, 0, 0], 0x01000000, self.dialect_hash, seg.length, seg.radius,
             [math.radians(a) for a in seg.angles_deg], lo, hi, self.speed_max, seg.index,
-            len(self.segments), 3 * len(self.segments), seg.sections, 2, self.board.encode())
+            len(self.segments), 3 * len(self.segments), seg.sections, 2, self.board.encode(),
+            self.queue_capacity, int(self.lead_max * 1000))
 
-    def _ack(self, command: int, result: int):
-        self._send(self._mav.command_ack_encode(command, result, 0, 0, 255, 190))
+    def _ack(self, command: int, result: int, to: tuple[int, int] = (255, 190)):
+        self._send(self._mav.command_ack_encode(command, result, 0, 0, *to))
 
     # -- behaviour -------------------------------------------------------------------------------
     def _handle(self, msg) -> None:
@@ -221,8 +235,10 @@ class FakeController:
             result = self.ack_override.get(msg.command)
             if result is None:
                 result = self._command(msg)
+            if msg.command in self.refusal_text:  # the firmware says why before it refuses
+                self._send(self._mav.statustext_encode(4, self.refusal_text[msg.command].encode()))
             if msg.target_component == self.component or result != MAV_RESULT_UNSUPPORTED:
-                self._ack(msg.command, result)
+                self._ack(msg.command, result, self.ack_to or (msg.get_srcSystem(), msg.get_srcComponent()))
             if msg.command == protocol.MAV_CMD_TDCR_HOME:
                 self._telemetry_paused_until = time.monotonic() + self.telemetry_pause_after_home
             if msg.command == MAV_CMD_REQUEST_MESSAGE and result == MAV_RESULT_ACCEPTED:
@@ -299,6 +315,8 @@ class FakeController:
                 if self.state == ARMED:
                     self.state = DISARMED
             return MAV_RESULT_ACCEPTED
+        if cmd == protocol.MAV_CMD_TDCR_RELEASE:
+            return MAV_RESULT_ACCEPTED if self.state == ARMED else MAV_RESULT_TEMPORARILY_REJECTED
         if cmd == protocol.MAV_CMD_TDCR_HOME:
             if self.state != DISARMED:
                 return MAV_RESULT_TEMPORARILY_REJECTED
@@ -319,8 +337,16 @@ class FakeController:
         hi = seg.nominal + self.stroke - self.home_position if seg else 0
         valid = (seg is not None and self.state == ARMED
                  and all(math.isfinite(x) and lo - 1e-6 <= x <= hi + 1e-6 for x in lengths)
-                 and abs(t - self.now()) < 10.0)
+                 and t <= self.now() + self.lead_max)
         self.setpoints.append((msg.segment, t, lengths, msg.flags, msg.seq, self.now()))
+        # As the firmware: a point too late, or one that finds the queue full, is dropped and
+        # counted, not a fault (its timing is wrong, not its content).
+        late = t < self.now() - self.late_max
+        full = not msg.flags & 2 and seg is not None and \
+            len([i for i in seg.queue if i[0] < t]) >= self.queue_capacity
+        if valid and (late or full):
+            self.dropped += 1
+            return
         if not valid:
             self.rejected += 1
             if self.state == ARMED:
@@ -361,7 +387,12 @@ class FakeController:
                 self.state = DISARMED
         if self.state != ARMED:
             return
-        if now - self._last_setpoint > (self.watchdog if self._streaming else self.arm_idle):
+        # As the firmware: silence counts from the newest setpoint's arrival or, when later, from
+        # the time of the last point queued (the host's plan runs until then).
+        queued_until = max((seg.queue[-1][0] if seg.queue else seg.anchor[0]
+                            for seg in self.segments.values() if seg.queue or seg.anchor), default=0.0)
+        quiet = now - max(self._last_setpoint, queued_until)
+        if quiet > (self.watchdog if self._streaming else self.arm_idle):
             self.faults |= FAULT_WATCHDOG
             self.state = DISARMED
             return

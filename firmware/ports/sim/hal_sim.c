@@ -3,6 +3,7 @@
 #include "hal/hal.h"
 #include "core/can_serial.h"
 #include "ports/sim/can_client.h"
+#include "ports/sim/plant_log.h"
 #include "ports/sim/sim.h"
 
 #include <arpa/inet.h>
@@ -46,6 +47,9 @@ static struct {
     sim_can_client_t can_client;
     can_driver_t can_driver;
     can_serial_t can;
+    uint32_t rx_dropped;       /* bytes lost because the receive ring was full              */
+    bool driver_enabled;       /* the firmware's driver-enable line (docs/firmware.md)       */
+    int16_t duty[HAL_MAX_CHANNELS]; /* as commanded; the plant sees it only while enabled      */
 } board;
 
 static int64_t wall_ns(void)
@@ -108,6 +112,12 @@ bool sim_board_open(const sim_options_t *options, const plant_config_t *plant, u
                 strerror(errno));
         return false;
     }
+    if (options->plant_log != NULL &&
+        !plant_log_open(options->plant_log, options->actuators, options->plant_log_period_us)) {
+        fprintf(stderr, "tdcr-sim: cannot write the plant log %s: %s\n", options->plant_log,
+                strerror(errno));
+        return false;
+    }
     if (options->can_bus != NULL) {
         board.can_mode = true;
         board.sock = -1;
@@ -144,6 +154,12 @@ void sim_board_advance(uint32_t dt_us)
 {
     board.sim_time_us += dt_us;
     plant_step(&board.plant, dt_us * 1e-6);
+    plant_log_sample(&board.plant, board.sim_time_us);
+}
+
+void sim_board_close(void)
+{
+    plant_log_close();
 }
 
 static void remember_peer(const struct sockaddr_in *from, int64_t now)
@@ -227,7 +243,8 @@ bool sim_board_service_link(uint8_t *can_node)
         for (ssize_t i = 0; i < n; i++) {
             size_t next = (board.rx_head + 1) % RX_BUFFER_SIZE;
             if (next == board.rx_tail) {
-                break;  /* ring full: drop the rest, as a UART overrun would */
+                board.rx_dropped += (uint32_t)(n - i);  /* ring full: as a UART overrun would */
+                break;
             }
             board.rx[board.rx_head] = datagram[i];
             board.rx_head = next;
@@ -263,7 +280,10 @@ uint32_t hal_micros(void)
 
 void hal_pwm_set(uint8_t channel, int16_t duty)
 {
-    plant_set_duty(&board.plant, channel, duty);
+    if (channel < HAL_MAX_CHANNELS) {
+        board.duty[channel] = duty;
+        plant_set_duty(&board.plant, channel, board.driver_enabled ? duty : 0);
+    }
 }
 
 uint16_t hal_encoder_count(uint8_t channel)
@@ -343,6 +363,26 @@ bool hal_flash_program(uint32_t page, uint32_t offset, const void *src, uint32_t
     return flash_save();
 }
 
+bool hal_estop_input(void)
+{
+    return false;  /* the sim has no e-stop button: `tdcr estop` is its e-stop */
+}
+
+void hal_driver_enable(bool on)
+{
+    /* A disabled H-bridge does not drive whatever its PWM input says. */
+    board.driver_enabled = on;
+    for (uint8_t ch = 0; ch < HAL_MAX_CHANNELS; ch++) {
+        plant_set_duty(&board.plant, ch, on ? board.duty[ch] : 0);
+    }
+}
+
+void hal_link_counters(hal_link_counters_t *out)
+{
+    out->rx_overruns = board.rx_dropped;
+    out->can_errors = board.can_started ? can_serial_frames_lost(&board.can) : 0u;
+}
+
 void hal_watchdog_kick(void)
 {
     /* The sim has no hardware watchdog; a hung process is seen by the host's link watchdog. */
@@ -351,6 +391,7 @@ void hal_watchdog_kick(void)
 void hal_reboot(void)
 {
     sim_board_service_link(NULL);  /* let the COMMAND_ACK out first */
+    sim_board_close();             /* the re-executed program starts a new plant log */
     if (board.can_mode) {
         sim_can_close(&board.can_client);
     } else {

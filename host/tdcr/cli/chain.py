@@ -44,7 +44,7 @@ def register(subparsers) -> None:
     add.add_argument("--sections", type=int, help="spacer sections")
     add.add_argument("--max-curvature", type=float, help="curvature limit, 1/m")
     add.add_argument("--angles", help="tendon angles, deg, comma separated (default: the copied "
-                     "segment's turned by half the tendon spacing, so the holes do not collide)")
+                     "segment's turned to where its holes are farthest from every other segment's)")
     add.add_argument("--connect", help="connection string of the new segment's controller")
     add.set_defaults(func=run_add)
 
@@ -97,7 +97,10 @@ def run_init(args: argparse.Namespace) -> int:
     path = pathlib.Path(args.file)
     if path.exists() and not args.force:
         raise UsageError(f"{path} exists (add --force to overwrite it)")
-    path.write_text(robot_description.builtin_robot_text(args.source), encoding="utf-8")
+    doc = tomlkit.parse(robot_description.builtin_robot_text(args.source))
+    doc["name"] = path.stem  # the lab's robot from now on, not the one it was copied from
+    doc["description"] = f"started from the built-in {args.source} with `tdcr chain init`"
+    path.write_text(tomlkit.dumps(doc), encoding="utf-8")
     robot = robot_description.load_robot(path)
     print(f"wrote {path}: a copy of {args.source} ({len(robot.segments)} segment(s)); edit it or grow it "
           f"with `tdcr chain add --robot {path}`")
@@ -107,7 +110,7 @@ def run_init(args: argparse.Namespace) -> int:
 def run_list(args: argparse.Namespace) -> int:
     robot = targets.load(args)
     print(f"{robot.name} ({robot.source}): {len(robot.segments)} segment(s), {robot.actuator_count} actuators")
-    for k, seg in enumerate(robot.segments):
+    for k, seg in enumerate(robot.nominal_segments):
         config = robot.controller_of(k)
         angles = ", ".join(f"{math.degrees(a):g}" for a in seg.tendon_angles)
         channels = config.segments.index(k) * 3
@@ -115,7 +118,20 @@ def run_list(args: argparse.Namespace) -> int:
               f"{seg.sections} sections, tendons at {angles} deg; controller {config.index} channels "
               f"{channels + 1}-{channels + seg.tendon_count} "
               f"({config.connection or 'the sim'})")
+        if robot.calibration is not None:
+            cal = robot.segments[k]
+            print(f"    calibrated ({robot.calibration.model or 'calibration'}, host only): length "
+                  f"{cal.length:.5g} m, tendon radius {cal.tendon_radius:.4g} m, tendons at "
+                  + ", ".join(f"{math.degrees(a):.4g}" for a in cal.tendon_angles) + " deg")
     return 0
+
+
+def _drop_calibration(doc: tomlkit.TOMLDocument, path: pathlib.Path) -> None:
+    """A calibration fitted to one chain does not describe another: remove it, and say so."""
+    if "calibration" in doc:
+        del doc["calibration"]
+        print(f"{path}: removed its [calibration] (fitted to the chain before this change): record the "
+              f"robot again and run `tdcr calibrate fit`")
 
 
 def run_add(args: argparse.Namespace) -> int:
@@ -134,11 +150,12 @@ def run_add(args: argparse.Namespace) -> int:
         except ValueError:
             raise UsageError(f"--angles '{args.angles}': expected degrees separated by commas") from None
     else:
-        angles = values.get("tendon_angles_deg", list(robot_description.DEFAULT_TENDON_ANGLES_DEG))
-        turn = 180.0 / len(angles)  # halfway between the copied segment's tendons
-        values["tendon_angles_deg"] = [_tidy((a - turn) % 360.0) for a in angles]
+        pattern = values.get("tendon_angles_deg", list(robot_description.DEFAULT_TENDON_ANGLES_DEG))
+        values["tendon_angles_deg"] = _free_angles(robot_description.load_robot(str(path)), pattern,
+                                                   float(values["tendon_radius"]))
     new = len(segments)
     segments.append(_table(values, f"segment {new}, added by `tdcr chain add`"))
+    _drop_calibration(doc, path)
     if "controllers" in doc or args.connect:
         if "controllers" not in doc:
             # The file relied on the default layout: write it out, then add the new board.
@@ -160,6 +177,24 @@ def run_add(args: argparse.Namespace) -> int:
     return 0
 
 
+def _free_angles(robot: Robot, pattern: list[float], radius: float) -> list[float | int]:
+    """The copied segment's tendon pattern turned to where its holes are farthest from every other
+    tendon's hole (they all pass through the base segment's disks), in whole degrees."""
+    existing = [(seg.tendon_radius, angle) for seg in robot.segments for angle in seg.tendon_angles]
+
+    def clearance(turn_deg: int) -> float:
+        return min(math.hypot(radius * math.cos(math.radians(a + turn_deg)) - r * math.cos(b),
+                              radius * math.sin(math.radians(a + turn_deg)) - r * math.sin(b))
+                   for a in pattern for r, b in existing)
+
+    def in_order(turn_deg: int) -> bool:  # the tendons keep their order around the backbone from 0 deg
+        turned = [(a + turn_deg) % 360.0 for a in pattern]
+        return turned == sorted(turned)
+
+    best = max(range(360), key=lambda turn: (round(clearance(turn), 9), in_order(turn), -turn))
+    return [_tidy((a + best) % 360.0) for a in pattern]
+
+
 def _tidy(degrees: float) -> float | int:
     rounded = round(degrees, 9)
     return int(rounded) if rounded.is_integer() else rounded
@@ -175,6 +210,7 @@ def run_remove(args: argparse.Namespace) -> int:
     if tip == 0:
         raise UsageError("a robot needs at least one segment")
     del segments[tip]
+    _drop_calibration(doc, path)
     if "controllers" in doc:
         boards = doc["controllers"]
         for i in range(len(boards) - 1, -1, -1):
@@ -207,7 +243,7 @@ def _check_reports(robot: Robot, config, found: inventory.FoundController) -> li
         k = info.segment
         if k not in config.segments:
             continue
-        seg = robot.segments[k]
+        seg = robot.nominal_segments[k]  # what flash gave the board; a [calibration] is the host's
         expected = {"length": seg.length, "tendon radius": seg.tendon_radius}
         reported = {"length": info.length, "tendon radius": info.tendon_radius}
         for what, value in expected.items():

@@ -15,12 +15,6 @@ from tdcr.errors import MotionError, UsageError
 from tdcr.motion.jog import MODE_TITLES, MODES, JogSession, JogSettings, JogView
 from tdcr.motion.jog_keys import TerminalKeys
 
-# Setpoints lead the controllers by this much while jogging (robot s): a key shows in motion this
-# much after its first new setpoint (sent ~5 ms after the key). 0.05 s was tried: on the 4x sim
-# under two busy loops (12.5 ms of host margin) setpoints arrived late and were refused in 2 of 4
-# runs; 0.1 s, a planned move's lead, passed every run. Shorter on a quiet host: --lead.
-JOG_LEAD = 0.1
-
 # key -> axis of the motion, per mode; both arrows/page keys and letters work.
 TRANSLATE_KEYS = {"right": "+x", "d": "+x", "left": "-x", "a": "-x", "up": "+y", "w": "+y", "down": "-y", "s": "-y",
                   "pageup": "+z", "r": "+z", "pagedown": "-z", "f": "-z"}
@@ -161,11 +155,8 @@ def run_keys(session: JogSession, fd: int, out: TextIO) -> tuple[TerminalKeys, J
 
 
 def add_jog_options(parser) -> None:
-    """The jog's own options (speeds, steps, key timing); the stream options come with the parser."""
-    for action in parser._actions:  # the stream options' lead, shorter for a jog
-        if action.dest == "lead":
-            action.default = JOG_LEAD
-            action.help = f"setpoint lead time on the robot's clock (default {JOG_LEAD:g} for a jog)"
+    """The jog's own options (speeds, steps, key timing); the stream options (the jog's short
+    lead, tdcr.cli.robot.JOG_LEAD_S) come with the parser."""
     defaults = JogSettings()
     parser.add_argument("--speed", type=float, default=defaults.speed * 1000, metavar="MM/S",
                         help=f"tip speed while a key is held (default {defaults.speed * 1000:g} mm/s; "

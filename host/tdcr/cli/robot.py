@@ -37,15 +37,28 @@ def _common(parser: argparse.ArgumentParser, robot: bool = True) -> None:
                         help="seconds to wait for the controllers to answer (default 5)")
 
 
-def _stream_options(parser: argparse.ArgumentParser) -> None:
+# A jog's setpoint lead (robot s): a key shows in motion this much after its first new setpoint
+# (sent ~5 ms after the key); planned motions queue as much as fits. 0.05 s was tried: on the 4x
+# sim under two busy loops (12.5 ms of host margin) setpoints arrived late in 2 of 4 runs; 0.1 s
+# passed every run. Shorter on a quiet host: --lead.
+JOG_LEAD_S = 0.1
+
+
+def _stream_options(parser: argparse.ArgumentParser, interactive: bool = False) -> None:
     parser.add_argument("--speed-scale", type=float, default=1.0, metavar="F",
                         help="fraction of the actuators' rated speed, 0 < F <= 1 (default 1)")
     parser.add_argument("--arm", action="store_true",
                         help="arm the controllers for this motion (else they must be armed already)")
     parser.add_argument("--rate", type=float, default=50.0, metavar="HZ",
                         help="setpoint rate on the robot's clock (default 50)")
-    parser.add_argument("--lead", type=float, default=0.1, metavar="S",
-                        help="setpoint lead time on the robot's clock (default 0.1)")
+    if interactive:
+        parser.add_argument("--lead", type=float, default=JOG_LEAD_S, metavar="S",
+                            help=f"setpoint lead time on the robot's clock (default {JOG_LEAD_S:g})")
+    else:
+        parser.add_argument("--lead", type=float, default=None, metavar="S",
+                            help="setpoint lead time on the robot's clock (default: as much as the "
+                                 "controllers queue, about 0.56 s at 50 Hz, so a stalled host is "
+                                 "absorbed)")
     parser.add_argument("--record", metavar="FILE.csv", help="also record telemetry to this file")
 
 
@@ -103,7 +116,7 @@ def register(subparsers) -> None:
 
     jog = subparsers.add_parser("jog", help="interactive: move the tip with keys (held keys move continuously)")
     _common(jog)
-    _stream_options(jog)
+    _stream_options(jog, interactive=True)
     from tdcr.cli.jog_screen import add_jog_options
     add_jog_options(jog)
     jog.set_defaults(func=run_jog)
@@ -172,8 +185,10 @@ def _connect(args, sync_clocks: bool = True):
 
 
 def _check_robot_matches(robot, link) -> None:
-    """The robot file and the controllers must describe the same segments, or IK drives the wrong cables."""
-    for k, seg in enumerate(robot.segments):
+    """The robot file and the controllers must describe the same segments, or IK drives the wrong cables.
+    Compared are the file's [[segments]] as written, what `tdcr flash` gave the boards: a
+    [calibration] refines the host's model only (docs/robot.md)."""
+    for k, seg in enumerate(robot.nominal_segments):
         info = link.segments.get(k)
         if info is None:
             raise LinkError(f"{robot.source}: segment {k} has no controller on the link (segments there: "
@@ -181,7 +196,10 @@ def _check_robot_matches(robot, link) -> None:
         if seg.tendon_count != 3:
             raise LinkError(f"{robot.source}: segment {k} has {seg.tendon_count} tendons; controllers drive 3")
         checks = [("length", seg.length, info.length), ("tendon_radius", seg.tendon_radius, info.tendon_radius)]
-        checks += [(f"tendon angle {i}", a, b) for i, (a, b) in enumerate(zip(seg.tendon_angles, info.tendon_angles))]
+        # Angles compared as directions: the firmware keeps -360..360 deg, the file 0..360.
+        checks += [(f"tendon angle {i} (deg)", math.degrees(a) % 360.0,
+                    math.degrees(a) % 360.0 + math.remainder(math.degrees(b - a), 360.0))
+                   for i, (a, b) in enumerate(zip(seg.tendon_angles, info.tendon_angles))]
         for what, ours, theirs in checks:
             if not math.isclose(ours, theirs, rel_tol=1e-3, abs_tol=1e-5):
                 raise LinkError(f"segment {k}: {what} is {ours:.6g} in {robot.source} but {theirs:.6g} on "
@@ -232,11 +250,11 @@ def _refuse_unless_ready(link, arm: bool, what: str) -> None:
 
 
 def _start_streamer(args, link, model):
-    """Arm when asked (last thing before streaming: armed controllers without setpoints disarm after
-    their watchdog time), and the streamer."""
+    """Arm, or claim controllers armed already (`tdcr arm` released them), as the last thing before
+    streaming (armed controllers without setpoints disarm after their watchdog time), and the
+    streamer. Refused, naming it, when another host drives them."""
     from tdcr.motion import Streamer
-    if args.arm and any(kind == "not armed" for kind, _ in _blockers(link)):
-        link.arm()
+    link.arm()
     return Streamer(link, model.slices, rate_hz=args.rate, lead_time=args.lead)
 
 
@@ -251,8 +269,8 @@ class _ProgressPrinter:
         self._tty = self.out.isatty()
 
     def __call__(self, progress) -> None:
-        if self.recorder is not None:
-            self.recorder.sample(progress.robot_time)
+        if self.recorder is not None and progress.robot_now >= 0:
+            self.recorder.sample(progress.robot_now)
         now = time.monotonic()
         if now - self._last < (0.1 if self._tty else 0.5):
             return
@@ -327,6 +345,8 @@ def _report_motion(model, link, target_tip, result) -> None:
         line += " (cables still settling)"
     if result.late_ticks:
         line += f"; {result.late_ticks} setpoints sent late (host too busy?)"
+    if result.dropped:
+        line += f"; the controllers dropped {result.dropped} setpoints as late or beyond their queue"
     print(line)
 
 
@@ -358,7 +378,7 @@ def _run_stream(args, link, model, trajectory, target_tip, robot_name) -> int:
 # --- commands ------------------------------------------------------------------------------------
 
 def run_status(args) -> int:
-    from tdcr.link import state_name
+    from tdcr.link import health, state_name
     from tdcr.motion import KinematicModel
     robot = _robot(args)
     with _connect(args, sync_clocks=False) as link:
@@ -368,12 +388,15 @@ def run_status(args) -> int:
         report = {"robot": robot.name, "controllers": []}
         for controller in link.controllers:
             flags = link.fault_flags(controller)
+            status = link.telemetry.statuses.get(controller.component_id)
             entry = {
                 "name": controller.name, "component": controller.component_id,
                 "connection": controller.channel.connection, "board": controller.board,
                 "firmware": controller.segments[0].firmware_version_text if controller.segments else "",
                 "state": state_name(link.state(controller)), "faults": protocol.fault_names(flags),
-                "loop": _loop_health(link.telemetry.statuses.get(controller.component_id)),
+                "fault_help": health.fault_remedies(flags),
+                "loop": _loop_health(status), "losses": health.losses(status),
+                "commander": health.commander(status),
                 "segments": {},
             }
             for info in controller.segments:
@@ -403,7 +426,13 @@ def run_status(args) -> int:
         else:
             print(f"  loop: tick avg {loop['tick_avg_us']} us, max {loop['tick_max_us']} us of "
                   f"{loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
-                  f"{loop['setpoints_rejected']} rejected; last reset {loop['reset_cause']}")
+                  f"{loop['setpoints_rejected']} rejected, {loop['setpoints_dropped']} dropped (late or queue "
+                  f"full); last reset {loop['reset_cause']}")
+        print(f"  {health.loss_line(entry['losses'])}")
+        if entry["commander"] is not None:
+            print(f"  driven by {entry['commander']['text']}")
+        for line in entry["fault_help"]:
+            print(f"  {line}")
         for segment, cable in entry["segments"].items():
             if cable is None:
                 print(f"  segment {segment}: no telemetry")
@@ -439,7 +468,7 @@ def _loop_health(status) -> dict | None:
         return None
     return {"period_us": status.loop_period, "tick_avg_us": status.loop_time_avg,
             "tick_max_us": status.loop_time_max, "setpoints_accepted": status.setpoints_accepted,
-            "setpoints_rejected": status.setpoints_rejected,
+            "setpoints_rejected": status.setpoints_rejected, "setpoints_dropped": status.setpoints_dropped,
             "reset_cause": protocol.enum_name("TDCR_RESET_CAUSE", status.reset_cause)}
 
 
@@ -451,8 +480,10 @@ def run_simple(args) -> int:
                 if blocking:
                     raise MotionError("cannot arm: " + "; ".join(blocking))
                 link.arm()
+                link.release()  # the next command's host (`tdcr move`, another process) claims them
                 print("armed and holding: start a motion (`tdcr move`, `play`, `jog`) within ARM_IDLE_MS "
-                      "(30 s by default), else the controllers disarm by themselves")
+                      "(30 s by default), else the controllers disarm by themselves; the first host "
+                      "to stream drives them")
             elif args.action == "disarm":
                 link.disarm()
                 print("disarmed")
@@ -601,7 +632,8 @@ def run_jog(args) -> int:
         try:
             run_jog_session(model, streamer, _measured_cables(link, model), settings, args.speed_scale,
                             sys.stdin.fileno(), sys.stdout, controllers=lambda: controller_lines(link),
-                            on_progress=(lambda p: recorder.sample(p.robot_time)) if recorder else None)
+                            on_progress=(lambda p: p.robot_now >= 0 and recorder.sample(p.robot_now))
+                            if recorder else None)
         finally:
             if recorder is not None:
                 recorder.close()

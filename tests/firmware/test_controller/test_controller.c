@@ -1,5 +1,6 @@
 /* Unity suite for core/controller: state machine, watchdog, setpoint rejection, stall, jump,
- * e-stop and homing, against a small lead-screw plant. */
+ * following error, encoder direction, arming refusals, e-stop (command and input) and homing,
+ * against a small lead-screw plant. */
 #include <math.h>
 #include <string.h>
 #include <unity.h>
@@ -48,16 +49,31 @@ static void step(int ticks)
     }
 }
 
-static void boot(int actuators)
+/* Parameters changed after boot: what the app does when the parameter generation moves. */
+static void reconfigure(void)
+{
+    settings_from_params(&settings, configs, false);
+    controller_configure(&ctl, &settings, configs);
+}
+
+static void boot_with(int actuators, int reversed_encoder)
 {
     params_reset_defaults(false);
     params_set(P_ACT_COUNT, (float)actuators, false);
     params_set(P_SEG_INDEX, 0, false);
+    if (reversed_encoder >= 0) {
+        params_set(param_act(reversed_encoder, P_ACT1_ENC_REV), 1, false);
+    }
     settings_from_params(&settings, configs, false);
     uint16_t raw[MAX_ACTUATORS];
     raw_counts(raw);
     controller_init(&ctl, &settings, configs, raw, now);
     step(1);
+}
+
+static void boot(int actuators)
+{
+    boot_with(actuators, -1);
 }
 
 static bool any_output(void)
@@ -160,9 +176,9 @@ static void test_watchdog_holds_then_disarms_with_fault(void)
 {
     armed_at_75(3);
     send(0, now + 50000, 76.0f, 75.0f, 75.0f);
-    step(150);
+    step(250);                                     /* 200 ms after the point was due */
     TEST_ASSERT_FALSE(ctl.watchdog_holding);
-    step(100);                                     /* 250 ms since the setpoint */
+    step(1);
     TEST_ASSERT_TRUE(ctl.watchdog_holding);
     TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);  /* holding, still in control */
     step(400);
@@ -174,6 +190,43 @@ static void test_watchdog_holds_then_disarms_with_fault(void)
     TEST_ASSERT_EQUAL_INT(CTRL_DENIED_FAULTS, controller_arm(&ctl, now));
     TEST_ASSERT_TRUE(controller_clear_faults(&ctl, 0));
     TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+}
+
+/* A planned motion as the host streams it: 75 -> 76 mm over 50 points at 50 Hz, each sent
+ * 560 ms before it is due (as much as the queue holds, less a margin). */
+static float ramp_mm(int j) { return 75.0f + 0.02f * (float)(j > 50 ? 50 : j); }
+static uint64_t due_us(uint64_t start, int j) { return start + 560000u + 20000u * (uint64_t)j; }
+
+static void test_a_host_stall_within_the_queued_plan_is_no_watchdog_event(void)
+{
+    armed_at_75(3);
+    uint64_t start = now;
+    for (int j = 0; j <= 50; j++) {
+        if (j == 20) {
+            step(300);          /* the host stalls: longer than WDG_TIMEOUT_MS, within the plan */
+            TEST_ASSERT_FALSE(ctl.watchdog_holding);
+            for (; j < 35; j++) {  /* then sends the points it missed at once */
+                send(0, due_us(start, j), ramp_mm(j), 75.0f, 75.0f);
+            }
+        }
+        send(0, due_us(start, j), ramp_mm(j), 75.0f, 75.0f);
+        step(20);
+    }
+    TEST_ASSERT_EQUAL_UINT32(0, ctl.setpoints_rejected);
+    TEST_ASSERT_EQUAL_INT(0, ctl.faults);
+    /* Then the host goes silent: the plan runs to its last point, the hold comes 200 ms later. */
+    uint64_t plan_end = due_us(start, 50);
+    while (now < plan_end + 200000u) {
+        step(1);
+        TEST_ASSERT_FALSE(ctl.watchdog_holding);
+    }
+    TEST_ASSERT_FLOAT_WITHIN(0.1, 76.0, plant_mm[0]);
+    step(2);
+    TEST_ASSERT_TRUE(ctl.watchdog_holding);
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);
+    step(500);
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl.state);
+    TEST_ASSERT_BITS_HIGH(FAULT_WATCHDOG_EXPIRED, controller_fault_flags(&ctl));
 }
 
 static void test_armed_without_setpoints_holds_for_the_idle_time_then_disarms(void)
@@ -247,7 +300,7 @@ static void test_infinite_velocity_and_out_of_range_lengths_are_rejected(void)
     TEST_ASSERT_EQUAL_FLOAT(150.0f, ctl.queues[0].items[ctl.queues[0].head].position_mm[0]);
 }
 
-static void test_setpoint_times_too_far_ahead_or_behind_are_rejected(void)
+static void test_setpoint_times_too_far_ahead_are_rejected_and_too_late_dropped(void)
 {
     armed_at_75(3);
     float len[3] = {cable(75), cable(75), cable(75)};
@@ -255,13 +308,36 @@ static void test_setpoint_times_too_far_ahead_or_behind_are_rejected(void)
                           controller_setpoint(&ctl, 0, 1, now + 3000000, len, NULL, false, now));
     controller_clear_faults(&ctl, 0);
     controller_arm(&ctl, now);
-    TEST_ASSERT_EQUAL_INT(CTRL_REJECTED,
-                          controller_setpoint(&ctl, 0, 1, now - 600000, len, NULL, false, now));
-    controller_clear_faults(&ctl, 0);
-    controller_arm(&ctl, now);
+    /* Too late (a stalled host or link): ignored and counted, no fault, nothing moves. */
+    float away[3] = {cable(80), cable(75), cable(75)};
+    TEST_ASSERT_EQUAL_INT(CTRL_DROPPED,
+                          controller_setpoint(&ctl, 0, 1, now - 600000, away, NULL, false, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);
+    TEST_ASSERT_EQUAL_INT(0, ctl.faults);
+    TEST_ASSERT_EQUAL_UINT32(1, ctl.setpoints_dropped);
+    step(300);
+    TEST_ASSERT_FLOAT_WITHIN(0.05, 75.0, plant_mm[0]);
     /* Slightly late is fine: it becomes due now. */
     TEST_ASSERT_EQUAL_INT(CTRL_OK,
                           controller_setpoint(&ctl, 0, 1, now - 100000, len, NULL, false, now));
+}
+
+static void test_a_setpoint_finding_the_queue_full_is_dropped_and_the_plan_goes_on(void)
+{
+    armed_at_75(3);
+    for (int j = 0; j < SETPOINT_QUEUE_LEN; j++) {
+        send(0, now + 20000u * (uint64_t)(j + 1), 75.0f + 0.02f * (float)j, 75.0f, 75.0f);
+    }
+    TEST_ASSERT_EQUAL_UINT32((uint32_t)SETPOINT_QUEUE_LEN, ctl.setpoints_accepted);
+    float len[3] = {cable(75.0f + 0.02f * SETPOINT_QUEUE_LEN), cable(75), cable(75)};
+    TEST_ASSERT_EQUAL_INT(CTRL_DROPPED,
+                          controller_setpoint(&ctl, 0, 1, now + 20000u * (SETPOINT_QUEUE_LEN + 1),
+                                              len, NULL, false, now));
+    TEST_ASSERT_EQUAL_INT(0, ctl.faults);
+    TEST_ASSERT_EQUAL_UINT32(1, ctl.setpoints_dropped);
+    step(20 * SETPOINT_QUEUE_LEN + 100);  /* the queued plan runs to its last point, 75.62 mm */
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, ctl.state);
+    TEST_ASSERT_FLOAT_WITHIN(0.1, 75.0 + 0.02 * (SETPOINT_QUEUE_LEN - 1), plant_mm[0]);
 }
 
 static void test_implied_speed_above_the_limit_is_rejected(void)
@@ -282,9 +358,31 @@ static void test_unknown_segment_is_rejected(void)
                           controller_setpoint(&ctl, 1, 1, now + 100000, len, NULL, false, now));
 }
 
-static void test_jammed_actuator_is_a_stall_fault_that_stops_everything(void)
+static void test_jammed_actuator_is_a_direction_fault_that_stops_everything(void)
 {
     armed_at_75(3);
+    blocked[1] = true;
+    for (int k = 1; k <= 100; k++) {
+        send(0, now + 100000, 75.0f, 75.0f + 0.1f * (float)(k < 40 ? k : 40), 75.0f);
+        step(20);
+        if (ctl.state != CTRL_ARMED) {
+            break;
+        }
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    /* Driven and not moving at all: twice ENC_DIR_MS (200 ms) sees it before STALL_MS (500 ms). */
+    TEST_ASSERT_BITS_HIGH(FAULT_ENCODER_DIRECTION, controller_fault_flags(&ctl));
+    TEST_ASSERT_FALSE(any_output());
+}
+
+static void test_jammed_actuator_is_a_stall_fault_that_stops_everything(void)
+{
+    boot(3);
+    params_set(P_ENC_DIR_MS, 30000, false);       /* the stall check on its own */
+    params_set(P_FOLLOW_ERR_MM, 1000.0f, false);
+    reconfigure();
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
     blocked[1] = true;
     for (int k = 1; k <= 100; k++) {
         send(0, now + 100000, 75.0f, 75.0f + 0.1f * (float)(k < 40 ? k : 40), 75.0f);
@@ -315,6 +413,175 @@ static void test_encoder_jump_faults_and_unhomes(void)
     controller_clear_faults(&ctl, 0);
     TEST_ASSERT_BITS_HIGH(FAULT_NOT_HOMED, controller_fault_flags(&ctl));   /* a condition */
     TEST_ASSERT_EQUAL_INT(CTRL_DENIED_NOT_HOMED, controller_arm(&ctl, now));
+}
+
+/* Positions commanded to actuator i (stroke mm) over the run, and how far the true plant went
+ * beyond them in the commanded direction (the issue's "travel past where it was commanded"). */
+static double commanded_max[MAX_ACTUATORS];
+
+static void track_overshoot(double *overshoot, int i)
+{
+    if (ctl.target_mm[i] > commanded_max[i]) {
+        commanded_max[i] = ctl.target_mm[i];
+    }
+    double past = plant_mm[i] - commanded_max[i];
+    if (past > *overshoot) {
+        *overshoot = past;
+    }
+}
+
+static void test_wrong_encoder_direction_faults_before_the_plant_passes_the_command(void)
+{
+    boot_with(3, 1);                                /* ACT2_ENC_REV = 1, its encoder is not */
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+    commanded_max[1] = 75.0;
+    double overshoot = 0.0;
+    int moving_since = -1, ms = 0;
+    for (int k = 1; k <= 100 && ctl.state == CTRL_ARMED; k++) {
+        send(0, now + 100000, 75.0f, 75.0f + 0.1f * (float)k, 75.0f);   /* 5 mm/s out */
+        for (int t = 0; t < 20 && ctl.state == CTRL_ARMED; t++, ms++) {
+            step(1);
+            track_overshoot(&overshoot, 1);
+            if (moving_since < 0 && fabs(plant_mm[1] - 75.0) > 0.05) {
+                moving_since = ms;
+            }
+        }
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    TEST_ASSERT_TRUE((controller_fault_flags(&ctl) &
+                      (FAULT_ENCODER_DIRECTION | FAULT_FOLLOWING_ERROR)) != 0);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_TRUE(moving_since >= 0);
+    TEST_ASSERT_LESS_OR_EQUAL_INT(300, ms - moving_since);   /* within 0.3 s of motion */
+    TEST_ASSERT_TRUE(overshoot <= 2.0);
+    double at_fault = plant_mm[1];
+    step(500);
+    TEST_ASSERT_FLOAT_WITHIN(1e-9, at_fault, plant_mm[1]);      /* and it stays there */
+}
+
+static void test_wrong_encoder_direction_faults_while_homing_seeks_the_end_stop(void)
+{
+    boot_with(3, 0);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_END_STOP, now));
+    int ms = 0;
+    while (ctl.state == CTRL_HOMING && ms < 5000) {
+        step(1);
+        ms++;
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    TEST_ASSERT_BITS_HIGH(FAULT_ENCODER_DIRECTION | FAULT_NOT_HOMED, controller_fault_flags(&ctl));
+    TEST_ASSERT_LESS_OR_EQUAL_INT(300, ms);
+    TEST_ASSERT_TRUE(plant_mm[0] > 75.0 - 2.0);   /* the seek moved it toward the stop, a little */
+    TEST_ASSERT_FALSE(any_output());
+}
+
+static void test_wrong_encoder_direction_faults_while_homing_returns_from_the_end_stop(void)
+{
+    for (int i = 0; i < 3; i++) {
+        plant_mm[i] = -1.0;                       /* already at the end stop: the seek stalls */
+    }
+    boot_with(3, 0);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_END_STOP, now));
+    double overshoot = 0.0;
+    commanded_max[0] = -1.0;
+    int returning_since = -1;
+    for (int ms = 0; ms < 20000 && ctl.state == CTRL_HOMING; ms++) {
+        step(1);
+        if (ctl.homing_phase == HOMING_RETURN) {
+            if (returning_since < 0) {
+                returning_since = ms;
+            }
+            /* The return commands the speed-limited reference, in plant coordinates. */
+            double commanded = -1.0 + ctl.actuators[0].reference_mm;
+            if (commanded > commanded_max[0]) {
+                commanded_max[0] = commanded;
+            }
+            if (plant_mm[0] - commanded_max[0] > overshoot) {
+                overshoot = plant_mm[0] - commanded_max[0];
+            }
+        }
+    }
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, ctl.state);
+    TEST_ASSERT_TRUE((controller_fault_flags(&ctl) &
+                      (FAULT_ENCODER_DIRECTION | FAULT_FOLLOWING_ERROR)) != 0);
+    TEST_ASSERT_TRUE(returning_since >= 0);
+    TEST_ASSERT_TRUE(overshoot <= 2.0);
+    TEST_ASSERT_FALSE(any_output());
+}
+
+static bool event_contains(const char *needle)
+{
+    event_t e;
+    bool found = false;
+    while (events_pop(&e)) {
+        found = found || strstr(e.text, needle) != NULL;
+    }
+    return found;
+}
+
+static void test_arming_outside_the_soft_limits_is_refused_and_nothing_moves(void)
+{
+    boot(3);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));   /* at 75 */
+    /* Limits changed while disarmed (home moved with them, so the set stays consistent). */
+    params_set(P_STROKE_MIN, 80.0f, false);
+    for (int i = 0; i < 3; i++) {
+        params_set(param_act(i, P_ACT1_HOME), 245.0f, false);   /* stroke 100 */
+    }
+    reconfigure();
+    TEST_ASSERT_TRUE(settings.config_valid);
+    events_reset();
+    TEST_ASSERT_EQUAL_INT(CTRL_DENIED_LIMITS, controller_arm(&ctl, now));
+    TEST_ASSERT_TRUE(event_contains("ACT1 at 75.0 mm, limits 80.0..150.0"));
+    step(1000);
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl.state);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_FLOAT_WITHIN(1e-9, 75.0, plant_mm[0]);
+    /* Just inside the in-position band beyond a limit is still fine: holding there is still. */
+    params_set(P_STROKE_MIN, 75.04f, false);
+    reconfigure();
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+}
+
+static void test_arming_and_homing_with_parameters_made_invalid_after_boot_are_refused(void)
+{
+    boot(3);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_home(&ctl, -1, HOME_CURRENT, now));
+    params_set(P_STROKE_MIN, 200.0f, false);     /* above STROKE_MAX: only the link refuses it */
+    reconfigure();
+    TEST_ASSERT_BITS_HIGH(FAULT_CONFIG_INVALID, controller_fault_flags(&ctl));
+    TEST_ASSERT_EQUAL_INT(CTRL_DENIED_CONFIG, controller_arm(&ctl, now));
+    TEST_ASSERT_EQUAL_INT(CTRL_DENIED_CONFIG, controller_home(&ctl, -1, HOME_END_STOP, now));
+    step(500);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_FLOAT_WITHIN(1e-9, 75.0, plant_mm[0]);
+    params_set(P_STROKE_MIN, 0.0f, false);
+    reconfigure();
+    TEST_ASSERT_EQUAL_INT(0, controller_fault_flags(&ctl) & FAULT_CONFIG_INVALID);
+    TEST_ASSERT_EQUAL_INT(CTRL_OK, controller_arm(&ctl, now));
+}
+
+static void test_estop_input_latches_in_the_same_tick_and_holds_until_released(void)
+{
+    armed_at_75(3);
+    for (int k = 1; k <= 10; k++) {
+        send(0, now + 100000, 75.0f + 0.1f * (float)k, 75.0f, 75.0f);
+        step(20);
+    }
+    TEST_ASSERT_TRUE(any_output());
+    controller_estop_input(&ctl, true, now);     /* what the app does before the tick */
+    TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, ctl.state);
+    TEST_ASSERT_FALSE(any_output());
+    step(1);
+    TEST_ASSERT_FALSE(any_output());
+    TEST_ASSERT_BITS_HIGH(FAULT_ESTOP, controller_fault_flags(&ctl));
+    controller_estop_input(&ctl, true, now);
+    TEST_ASSERT_FALSE(controller_clear_faults(&ctl, 0));   /* still pressed */
+    TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, ctl.state);
+    controller_estop_input(&ctl, false, now);
+    TEST_ASSERT_TRUE(controller_clear_faults(&ctl, 0));
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl.state);
 }
 
 static void test_estop_stops_at_once_and_needs_clearing(void)
@@ -420,13 +687,22 @@ int main(void)
     RUN_TEST(test_armed_follows_a_timed_ramp_within_the_speed_limit);
     RUN_TEST(test_watchdog_holds_then_disarms_with_fault);
     RUN_TEST(test_watchdog_hold_ends_when_setpoints_resume);
+    RUN_TEST(test_a_host_stall_within_the_queued_plan_is_no_watchdog_event);
     RUN_TEST(test_armed_without_setpoints_holds_for_the_idle_time_then_disarms);
     RUN_TEST(test_nan_setpoint_is_rejected_and_nothing_moves);
     RUN_TEST(test_infinite_velocity_and_out_of_range_lengths_are_rejected);
-    RUN_TEST(test_setpoint_times_too_far_ahead_or_behind_are_rejected);
+    RUN_TEST(test_setpoint_times_too_far_ahead_are_rejected_and_too_late_dropped);
+    RUN_TEST(test_a_setpoint_finding_the_queue_full_is_dropped_and_the_plan_goes_on);
     RUN_TEST(test_implied_speed_above_the_limit_is_rejected);
     RUN_TEST(test_unknown_segment_is_rejected);
+    RUN_TEST(test_jammed_actuator_is_a_direction_fault_that_stops_everything);
     RUN_TEST(test_jammed_actuator_is_a_stall_fault_that_stops_everything);
+    RUN_TEST(test_wrong_encoder_direction_faults_before_the_plant_passes_the_command);
+    RUN_TEST(test_wrong_encoder_direction_faults_while_homing_seeks_the_end_stop);
+    RUN_TEST(test_wrong_encoder_direction_faults_while_homing_returns_from_the_end_stop);
+    RUN_TEST(test_arming_outside_the_soft_limits_is_refused_and_nothing_moves);
+    RUN_TEST(test_arming_and_homing_with_parameters_made_invalid_after_boot_are_refused);
+    RUN_TEST(test_estop_input_latches_in_the_same_tick_and_holds_until_released);
     RUN_TEST(test_encoder_jump_faults_and_unhomes);
     RUN_TEST(test_estop_stops_at_once_and_needs_clearing);
     RUN_TEST(test_end_stop_homing_finds_zero_and_returns_home);
