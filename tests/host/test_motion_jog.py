@@ -241,3 +241,23 @@ def test_the_ik_seed_table_is_built_before_streaming_not_at_the_first_key(monkey
     assert built == [1]
     sim.run(0.5, "+x")
     assert built == [1]
+
+
+def test_a_calibrated_robot_jogs_in_its_calibrated_model():
+    # A calibration (tdcr.calibration: other lengths, cable offsets, stretch) changes every cable
+    # length a tip needs; the jog plans, limits and stops in that model, not the nominal one.
+    from calibration_synthetic import calibrated
+
+    nominal = load_robot("extended")
+    robot = calibrated(nominal, seed=2, stretch=0.25, spec="stretch")[2]
+    sim = Sim(robot, [Arc(seg.length, arc.kappa, arc.phi) for seg, arc in zip(robot.segments, BENT)])
+    start = sim.tip()
+    sim.run(4.0, "+x", hold=2.0)
+    moved = sim.tip() - start
+    assert moved[0] > 0.008 and np.max(np.abs(moved[1:])) < 1e-5  # along +x in the calibrated model
+    planner = sim.session.planner
+    assert np.linalg.norm(sim.tip() - planner.position) < 1e-6  # the cables sent are the planned ones
+    assert not sim.session.feed.moving
+    # The nominal model would put the same cables centimetres away: the calibration was used.
+    assert np.linalg.norm(KinematicModel(nominal).tip_from_cables(sim.sent[-1]) - sim.tip()) > 0.01
+    _check_actuator_limits(sim)

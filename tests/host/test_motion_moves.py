@@ -77,3 +77,18 @@ def test_arc_cable_and_actuator_moves():
         moves.actuator_move(model, start, 0, 0.2)
     with pytest.raises(MotionError, match="does not exist"):
         moves.actuator_move(model, start, 6, 0.05)
+
+
+def test_a_pose_move_on_a_calibrated_robot_ends_at_the_pose_in_its_calibrated_model():
+    from calibration_synthetic import calibrated
+
+    robot = calibrated(load_robot(THREE), seed=4, stretch=0.25, spec="stretch")[2]
+    model = KinematicModel(robot)
+    start = model.cables_from_arcs([Arc(seg.length, 1.0, 0.3) for seg in robot.segments])
+    goal = model.tip_frame_from_cables(model.cables_from_arcs(
+        [Arc(seg.length, kappa, phi) for seg, (kappa, phi) in zip(robot.segments, [(2.0, 0.8), (1.5, -0.5), (1.0, 2.0)])]))
+    trajectory = moves.pose_move(model, start, goal[:3, 3], goal[:3, 2])
+    _check(model, trajectory)
+    end = model.tip_frame_from_cables(trajectory.end)
+    assert np.linalg.norm(end[:3, 3] - goal[:3, 3]) < 1e-5
+    assert angle_between(end[:3, 2], goal[:3, 2]) < 1e-5
