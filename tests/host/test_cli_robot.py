@@ -296,3 +296,51 @@ def _jog_session(fake, monkeypatch, capsys):
     # It really moved: the last setpoints bend the segment toward +x.
     final = fake.setpoints[-1][2]
     assert final[1] > final[0]  # the tendon at 90 deg is not the one shortened for +x
+
+
+def test_the_jog_library_is_driven_by_buttons_without_a_terminal(fake):
+    # docs/jog.md "The library": what a dashboard does. hold/release like a mouse button, a
+    # mode change, a quit; the stream runs on its own thread.
+    from tdcr.cli.robot import JOG_LEAD_S
+    from tdcr.link import RobotLink
+    from tdcr.motion import Streamer
+    from tdcr.motion.jog import JogSession
+
+    assert tdcr(fake, "home") == 0
+    robot = load_robot("prototype")
+    with RobotLink.connect([fake.connection], timeout=2) as link:
+        assert link.telemetry.wait(lambda t: 0 in t.cable_states, 2.0)
+        model = KinematicModel(robot, link.segments)
+        measured = np.asarray(link.telemetry.newest_cable_states()[0].length[:3])
+        streamer = Streamer(link, model.slices, rate_hz=50.0, lead_time=JOG_LEAD_S)
+        session = JogSession(model, measured, tick=1 / 50.0, time_scale=streamer.time_scale())
+        session.start()
+        link.arm()
+        errors = []
+        thread = threading.Thread(target=lambda: errors.append(streamer.stream(session.feed)), daemon=True)
+        thread.start()
+        command = session.command
+        try:
+            command.hold("+x")
+            time.sleep(2.0 / SCALE)  # 2 s of robot time at 5 mm/s
+            command.release()
+            time.sleep(1.5 / SCALE)
+            moved = session.view().commanded_tip
+            # Held for more than a click's step, along the segment's surface; then still.
+            assert moved[0] > 0.006 and abs(moved[1]) < 1e-4, moved
+            time.sleep(0.5)
+            assert np.linalg.norm(session.view().commanded_tip - moved) < 1e-9
+            command.set_mode("actuator")
+            before = session.feed.last_sent.copy()
+            command.hold("+")
+            command.release()  # a click: one cable step (2 mm) on actuator 1
+            time.sleep(2.0 / SCALE)
+            change = session.feed.last_sent - before
+            assert change[0] == pytest.approx(-0.002, abs=1e-6) and np.allclose(change[1:], 0.0, atol=1e-9)
+        finally:
+            command.request_quit()
+            thread.join(timeout=5.0)
+            session.close()
+        assert not thread.is_alive() and errors and errors[0].setpoints > 0
+        link.disarm()
+    assert fake.state == DISARMED and not fake.faults

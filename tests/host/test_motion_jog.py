@@ -9,6 +9,7 @@ import pathlib
 import numpy as np
 import pytest
 
+from tdcr.errors import MotionError
 from tdcr.kinematics import Arc
 from tdcr.kinematics.ik import seeds as seeds_module
 from tdcr.motion import KinematicModel
@@ -260,4 +261,44 @@ def test_a_calibrated_robot_jogs_in_its_calibrated_model():
     assert not sim.session.feed.moving
     # The nominal model would put the same cables centimetres away: the calibration was used.
     assert np.linalg.norm(KinematicModel(nominal).tip_from_cables(sim.sent[-1]) - sim.tip()) > 0.01
+    _check_actuator_limits(sim)
+
+
+def test_a_ui_holds_and_releases_a_motion_explicitly():
+    # A dashboard button sees its release, where a terminal only sees auto-repeat: hold() goes on
+    # until release(), with no repeats; a click (released at once) still moves one step.
+    sim = Sim(load_robot("extended"), BENT)
+    start = sim.tip()
+    sim.command.hold("+x", now=sim.t)
+    sim.run(2.0)
+    sim.command.release(now=sim.t)
+    released = sim.tip()
+    sim.run(1.5)
+    assert released[0] - start[0] == pytest.approx(0.005 * 2.0, rel=0.1)  # no repeats needed
+    assert 0 <= sim.tip()[0] - released[0] < 0.002  # braking only: the step was paid long ago
+    assert not sim.session.feed.moving
+    sim.command.set_speed_factor(0.5)
+    before = sim.tip()
+    sim.command.hold("-y", now=sim.t)
+    sim.command.release(now=sim.t)
+    sim.run(2.5)
+    assert sim.tip()[1] - before[1] == pytest.approx(-0.0025, abs=2e-4)  # one step, at half the factor
+    with pytest.raises(MotionError, match="unknown jog axis"):
+        sim.command.hold("+q")
+    with pytest.raises(MotionError, match="speed factor"):
+        sim.command.set_speed_factor(0.0)
+    # Settings change on the fly (a UI's step field): a click now moves the new step.
+    sim.command.set_speed_factor(1.0)
+    assert sim.command.update_settings(step=0.002).step == 0.002
+    before = sim.tip()
+    sim.command.hold("+y", now=sim.t)
+    sim.command.release(now=sim.t)
+    sim.run(2.0)
+    assert sim.tip()[1] - before[1] == pytest.approx(0.002, abs=2e-4)
+    assert sim.session.view().settings.step == 0.002
+    with pytest.raises(MotionError, match="unknown jog setting"):
+        sim.command.update_settings(sped=1.0)
+    with pytest.raises(MotionError, match="jog speed must be > 0"):
+        sim.command.update_settings(speed=-1.0)
+    assert sim.command.settings.speed == 0.005  # a refused change changes nothing
     _check_actuator_limits(sim)

@@ -150,6 +150,56 @@ class JogCommand:
             self.key_times.append((now, self._generation))
             self._lock.notify_all()
 
+    def hold(self, axis: str, now: float | None = None) -> None:
+        """A motion that goes on until release(): for a UI that sees presses and releases (a
+        button held with the mouse), where a terminal only sees auto-repeat. As press(), a hold
+        let go at once still moves one step."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            mode = self._mode
+            if mode == "actuator" and axis not in ("+", "-"):
+                axis = "+" if axis.startswith("+") else "-"
+            if axis not in (("+", "-") if mode == "actuator" else AXES):
+                raise MotionError(f"unknown jog axis {axis!r} in {mode} mode "
+                                  f"(one of {', '.join(('+', '-') if mode == 'actuator' else AXES)})")
+            if self._motion is not None and self._motion.axis == axis and self._motion.mode == mode:
+                self._motion = replace(self._motion, until=math.inf)  # already on: keep it going
+            else:
+                self._motion = Motion(axis, mode, now, math.inf, self._step(mode) * self._speed_factor)
+                self._generation += 1
+            self._last_key = None
+            self.key_times.append((now, self._generation))
+            self._lock.notify_all()
+
+    def release(self, now: float | None = None) -> None:
+        """The held motion ends: the tip stops once the step owed to the press is paid (braking
+        within the actuators' limits). Nothing held: nothing happens."""
+        now = self.clock() if now is None else now
+        with self._lock:
+            if self._motion is not None and self._motion.until > now:
+                self._motion = replace(self._motion, until=now)
+                self._lock.notify_all()
+
+    def update_settings(self, **changes) -> JogSettings:
+        """New speeds, steps or key timing (JogSettings field names, SI units), checked; a motion
+        under way goes on at the new speed. MotionError naming the field for a bad value."""
+        unknown = set(changes) - set(JogSettings.__dataclass_fields__)
+        if unknown:
+            raise MotionError(f"unknown jog setting(s) {', '.join(sorted(unknown))} "
+                              f"(one of {', '.join(JogSettings.__dataclass_fields__)})")
+        with self._lock:
+            self.settings = replace(self.settings, **changes).check()
+            return self.settings
+
+    def set_speed_factor(self, factor: float) -> None:
+        """The jog speed and step as a multiple of the settings' (clamped to 1/16 .. 8)."""
+        if not math.isfinite(factor) or factor <= 0:
+            raise MotionError(f"speed factor {factor} must be a positive number")
+        with self._lock:
+            self._speed_factor = min(max(factor, MIN_SPEED_FACTOR), MAX_SPEED_FACTOR)
+            value = self._speed_factor
+        self.say(f"speed x{value:g}")
+
     def set_mode(self, mode: str) -> None:
         if mode not in MODES:
             raise MotionError(f"unknown jog mode {mode!r} (one of {', '.join(MODES)})")
@@ -642,7 +692,7 @@ class JogSession:
                     f"tilt about tip {motion.axis[1]} {motion.axis[0]}" if motion.mode == "tilt" else
                     f"{motion.axis} ({'tip' if motion.mode == 'tip' else 'base'} frame)")
             words = f"{what}, {'held' if held else 'one step'}"
-        return JogView(mode, actuator, factor, self.settings, commanded_tip, commanded_direction,
+        return JogView(mode, actuator, factor, self.command.settings, commanded_tip, commanded_direction,
                        target.position, target.direction, measured_tip, measured_direction, commanded,
                        measured, self.feed.moving, words, target.boundary, target.slowed,
                        nearest_limit(self.model, self.planner.solver, target.cables), self.controllers(), messages)
