@@ -109,9 +109,14 @@ def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
             # quit key only once the tip is where the two steps lead: a loaded machine starts
             # and moves slowly, and keys sent early would be read all at once, the quit with them.
             screen.wait_for(lambda: screen.shows("> ready"), 60.0, "the jog screen")
-            for key in ("d", "d"):
-                jog.stdin.write(key)
-                jog.stdin.flush()
+            # Two taps, the second once the first step is under way: the same key again within
+            # the repeat gap (0.75 s) is the key held (auto-repeat), docs/jog.md.
+            jog.stdin.write("d")
+            jog.stdin.flush()
+            screen.wait_for(lambda: (x := screen.measured_x()) is not None and x - before[0] > 0.004,
+                            60.0, "the tip to move one step in +x")
+            jog.stdin.write("d")
+            jog.stdin.flush()
             screen.wait_for(lambda: (x := screen.measured_x()) is not None and x - before[0] > 0.0075,
                             60.0, "the tip to move two steps in +x")
             jog.stdin.write("q")
@@ -122,8 +127,8 @@ def test_scan_assign_flash_restart_and_jog_over_can(sim_binary, sim_dir):
         err = jog.stderr.read()
         assert jog.returncode == 0, "\n".join(screen.lines[-20:]) + "\n" + err
         moved = tip(ok("status", "--json"))
-        # Two 5 mm steps in +x, each onto the nearest reachable point of the workspace.
-        assert moved[0] - before[0] > 0.005, (before, moved)
+        # Two 5 mm steps in +x (inside the workspace from this bent pose).
+        assert moved[0] - before[0] > 0.0075, (before, moved)
     finally:
         tdcr("sim", "stop")
 
