@@ -264,10 +264,13 @@ def nearest_table(console) -> bool:
                 old_median = old_clock.median_ms()
                 old, ratio = f"{old_median:.2f}", f"{old_median / median:.1f}x"
             met = median <= TARGET_NEAREST_MEDIAN_MS
-            if not kind.startswith("position held"):
+            counted = not kind.startswith("position held")
+            if counted:
                 ok &= met
             table.add_row(label, kind, str(unreached), f"{median:.2f}", f"{clock.percentile_ms(90):.2f}",
-                          f"{clock.median_ms(True):.2f}", old, ratio, f"<= {TARGET_NEAREST_MEDIAN_MS}", _met(met))
+                          f"{clock.median_ms(True):.2f}", old, ratio,
+                          f"<= {TARGET_NEAREST_MEDIAN_MS}" if counted else "(none)",
+                          _met(met) if counted else "-")
     console.print(table)
     console.print("previous: the position solver before pose IK (8 attempts, then Gauss-Newton to the minimum), "
                   "in this run. Position held: the direction error minimized over the configurations meeting the "

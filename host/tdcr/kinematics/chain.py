@@ -125,8 +125,11 @@ def _chain_pose(q: Sequence[float]):
 def _frame(rotation, position) -> np.ndarray:
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation
     px, py, pz = position
-    # A flat tuple reshaped: a third cheaper than a nested list, and this is half of forward().
-    return np.array((r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz, 0.0, 0.0, 0.0, 1.0)).reshape(4, 4)
+    # A flat float iterator, reshaped in place: building the array is most of forward()'s cost
+    # beyond the kernel (np.fromiter 1.3 us, np.array of a flat tuple 1.5, of nested tuples 1.9).
+    frame = np.fromiter((r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz, 0.0, 0.0, 0.0, 1.0), float, 16)
+    frame.shape = (4, 4)
+    return frame
 
 
 def segment_frames(bends: Sequence[Bend]) -> list[np.ndarray]:
@@ -137,7 +140,11 @@ def segment_frames(bends: Sequence[Bend]) -> list[np.ndarray]:
 
 def forward(bends: Sequence[Bend]) -> np.ndarray:
     """4x4 tip transform of the chain in the base frame (one configuration)."""
-    return _frame(*_chain_pose([x for bend in bends for x in bend]))
+    try:
+        q = sum(bends, ())  # Bends are tuples: 0.2 us, where a flattening list takes 0.5
+    except TypeError:  # bends given as lists
+        q = [x for bend in bends for x in bend]
+    return _frame(*_chain_pose(q))
 
 
 def backbone_points(bends: Sequence[Bend], per_segment: int = 20) -> np.ndarray:
