@@ -112,6 +112,8 @@ def test_move_by_direction_arc_cables_and_one_actuator(fake, capsys):
     out = capsys.readouterr()
     assert code == 0, out.err
     np.testing.assert_allclose(_final_cables(fake), bent, atol=SETTLED)
+    # The end says where the tip points and how far that is from the direction asked.
+    assert float(out.out.split(" deg from the target direction")[0].split(", ")[-1]) < 0.1, out.out
     # --arc: the shape itself.
     shape = model.cables_from_arcs([Arc(0.22, 2.0, -1.0)])
     assert tdcr(fake, "move", "--robot", "prototype", "--arc", "0.22,2,-1", "--arm") == 0, capsys.readouterr().err

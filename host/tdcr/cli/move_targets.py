@@ -97,14 +97,14 @@ def parse_move_target(args, robot) -> MoveTarget:
 
 
 def plan_move(target: MoveTarget, model, start: np.ndarray, args, profile):
-    """(trajectory, the tip it ends at or None) for a parsed target, from the measured cables."""
+    """The trajectory for a parsed target, from the measured cables."""
     from tdcr.motion import moves
     if target.kind == "pose":
         trajectory = moves.pose_move(model, start, target.position, target.direction, exact=args.exact,
                                      path=args.path, speed_scale=args.speed_scale, profile=profile,
                                      tolerance=args.tolerance / 1000.0,
                                      angle_tolerance=math.radians(args.angle_tolerance))
-        return trajectory, model.tip_from_cables(trajectory.end) if target.position is not None else None
+        return trajectory
     if target.kind == "arc":
         trajectory = moves.arc_move(model, start, target.arcs, args.speed_scale, profile)
     elif target.kind == "cables":
@@ -112,4 +112,4 @@ def plan_move(target: MoveTarget, model, start: np.ndarray, args, profile):
     else:
         trajectory = moves.actuator_move(model, start, target.actuator, target.actuator_position,
                                          args.speed_scale, profile)
-    return trajectory, None
+    return trajectory

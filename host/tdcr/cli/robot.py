@@ -332,15 +332,23 @@ class _Recorder:
         self.writer.close()
 
 
-def _report_motion(model, link, target_tip, result) -> None:
+def _report_motion(model, link, target_tip, result, target_direction=None) -> None:
+    """The motion's end: where the tip is (and points, for a direction target), and how far that
+    is from what was asked."""
     measured = result.measured
     if measured is None:
         return
-    tip = model.tip_from_cables(measured)
+    frame = model.tip_frame_from_cables(measured)
+    tip = frame[:3, 3]
     line = f"done in {result.host_seconds:.2f} s ({result.robot_seconds:.2f} s on the robot's clock): tip " \
            + " ".join(f"{round(v, 4) + 0.0:+.4f}" for v in tip) + " m"
     if target_tip is not None:
         line += f", {np.linalg.norm(tip - target_tip) * 1000:.2f} mm from the target"
+    if target_direction is not None:
+        from tdcr.kinematics.ik.pose import angle_between
+        wanted = np.asarray(target_direction, dtype=float) / np.linalg.norm(target_direction)
+        line += (", direction " + " ".join(f"{round(v, 3) + 0.0:+.3f}" for v in frame[:3, 2])
+                 + f", {math.degrees(angle_between(frame[:3, 2], wanted)):.2f} deg from the target direction")
     if not result.settled:
         line += " (cables still settling)"
     if result.late_ticks:
@@ -359,7 +367,7 @@ def _finish_motion(link) -> None:
     print("disarmed: the lead screws hold the pose (`tdcr arm` or --arm before the next motion)")
 
 
-def _run_stream(args, link, model, trajectory, target_tip, robot_name) -> int:
+def _run_stream(args, link, model, trajectory, target_tip, robot_name, target_direction=None) -> int:
     streamer = _start_streamer(args, link, model)
     recorder = _Recorder(args.record, link, model, robot_name, 20.0) if args.record else None
     printer = _ProgressPrinter(model, recorder=recorder)
@@ -370,7 +378,7 @@ def _run_stream(args, link, model, trajectory, target_tip, robot_name) -> int:
         printer.finish()
         if recorder is not None:
             recorder.close()
-    _report_motion(model, link, target_tip, result)
+    _report_motion(model, link, target_tip, result, target_direction)
     _finish_motion(link)
     return 0
 
@@ -557,8 +565,8 @@ def run_move(args) -> int:
         model = KinematicModel(robot, link.segments)
         _refuse_unless_ready(link, args.arm, "move")
         start = _measured_cables(link, model)
-        trajectory, target_tip = plan_move(target, model, start, args, make_profile(args.profile))
-        return _run_stream(args, link, model, trajectory, target_tip, robot.name)
+        trajectory = plan_move(target, model, start, args, make_profile(args.profile))
+        return _run_stream(args, link, model, trajectory, target.position, robot.name, target.direction)
 
 
 def run_play(args) -> int:
