@@ -40,6 +40,7 @@ from tdcr.motion.jog_keys import TerminalKeys  # noqa: E402
 HOME_METHOD_CURRENT = 1
 TAPS = 20
 TAP_GAP = 1.4  # s between taps: a 5 mm tap at 5 mm/s takes 1 s, then the tip is still again
+TICK_S = 1 / 50.0  # the setpoint period (50 Hz, real time)
 HOLD = 3.0  # s a key is held, auto-repeating
 REPEAT_DELAY, REPEAT_EVERY = 0.5, 1 / 30
 TARGET_LATENCY_MS = 30.0
@@ -94,11 +95,14 @@ def _bend_and_arm(link, model):
 
 
 def _type_taps(write_fd, presses: list[float]) -> None:
+    """Taps at every phase of the 20 ms setpoint tick: spaced by a whole number of ticks they all
+    landed at one phase, and the median was that phase's wait for the next tick (5 ms in one run,
+    18 ms in another), not a key's typical latency."""
     time.sleep(1.0)
     for i in range(TAPS):
         presses.append(time.monotonic())
         os.write(write_fd, b"d" if i % 2 == 0 else b"a")
-        time.sleep(TAP_GAP)
+        time.sleep(TAP_GAP + ((i * 0.618034) % 1.0) * TICK_S)
 
 
 def _latencies(log: SentLog, presses: list[float]) -> list[float]:

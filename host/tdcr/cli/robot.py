@@ -38,7 +38,7 @@ def _common(parser: argparse.ArgumentParser, robot: bool = True) -> None:
 
 
 # A jog's setpoint lead (robot s): a key shows in motion this much after its first new setpoint
-# (sent ~5 ms after the key); planned motions queue as much as fits. 0.05 s was tried: on the 4x
+# (sent with the next 20 ms tick); planned motions queue as much as fits. 0.05 s was tried: on the 4x
 # sim under two busy loops (12.5 ms of host margin) setpoints arrived late in 2 of 4 runs; 0.1 s
 # passed every run. Shorter on a quiet host: --lead.
 JOG_LEAD_S = 0.1
