@@ -24,6 +24,21 @@ class Actuator:
     home_position: float  # m, actuator position when the robot is straight at nominal lengths
     max_pull_force: float  # N
     max_push_force: float  # N
+    # m/s^2; None = max_speed reached in DEFAULT_ACCELERATION_TIME (the file may say otherwise)
+    max_acceleration: float | None = None
+
+    @property
+    def acceleration_limit(self) -> float:
+        """m/s^2: the file's max_acceleration, else rated speed within DEFAULT_ACCELERATION_TIME."""
+        if self.max_acceleration is not None:
+            return self.max_acceleration
+        return self.max_speed / DEFAULT_ACCELERATION_TIME
+
+
+# A DC gear motor on a lead screw (the seed's ECO-WORTHY actuators) spins up in tens of
+# milliseconds; 0.1 s to rated speed is a conservative assumption a real actuator should confirm
+# (the sim plant's time constant is 0.05 s). Set max_acceleration in the robot file to override.
+DEFAULT_ACCELERATION_TIME = 0.1  # s
 
 
 @dataclass(frozen=True)
@@ -270,6 +285,7 @@ _ACTUATOR_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
     "home_position": (True, _positive("a position > 0 in m, below stroke")),
     "max_pull_force": (True, _positive("a force > 0 in N")),
     "max_push_force": (True, _positive("a force > 0 in N")),
+    "max_acceleration": (False, _positive("an acceleration > 0 in m/s^2")),
 }
 
 _SEGMENT_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {

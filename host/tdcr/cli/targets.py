@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from typing import Sequence
 
+from tdcr import connections as connections_of
 from tdcr import robot as robot_description
-from tdcr import sim
 from tdcr.errors import LinkError, UsageError
 from tdcr.inventory import FoundController, Inventory
 from tdcr.robot import Robot
@@ -25,46 +24,15 @@ def add_connect_option(parser: argparse.ArgumentParser) -> None:
 
 def robot_label(args: argparse.Namespace) -> str:
     """The --robot given, else what the running sim runs, else the default robot."""
-    if getattr(args, "robot", None):
-        return args.robot
-    state = sim.read_state() if sim.running_connections() else None
-    return state.robot if state is not None else robot_description.DEFAULT_ROBOT
+    return connections_of.robot_name(getattr(args, "robot", None))
 
 
 def load(args: argparse.Namespace) -> Robot:
     return robot_description.load_robot(robot_label(args))
 
 
-def sim_connection(index: int) -> str | None:
-    """The running sim's connection for controller `index`, None when it runs no such controller."""
-    if not sim.running_connections():
-        return None
-    for controller in sim.read_state().controllers:
-        if controller.index == index:
-            return controller.connection
-    return None
-
-
-def connections(robot: Robot | None, explicit: Sequence[str] = ()) -> list[str]:
-    """--connect if given; else each controller's connection from the robot file, the running
-    sim's for controllers without one (or without a robot file)."""
-    if explicit:
-        return list(dict.fromkeys(explicit))
-    configs = robot.controller_configs() if robot is not None else ()
-    if not any(c.connection for c in configs):
-        running = sim.running_connections()
-        if not running:
-            raise LinkError("no connection: give --connect CONN, add `connection = \"...\"` to the robot "
-                            "file's [[controllers]], or start the sim with `tdcr sim start`")
-        return running
-    found = []
-    for config in configs:
-        connection = config.connection or sim_connection(config.index)
-        if connection is None:
-            raise LinkError(f"{robot.source}: controller {config.index} has no `connection` and no sim "
-                            f"runs it: add one to its [[controllers]] table or `tdcr sim start --robot FILE`")
-        found.append(connection)
-    return list(dict.fromkeys(found))
+sim_connection = connections_of.sim_connection
+connections = connections_of.connections
 
 
 def pick(inventory: Inventory, segment: int | None, index: int | None) -> FoundController:

@@ -198,7 +198,8 @@ class Streamer:
         capacities = [info.queue_capacity for info in infos]
         if not infos or min(capacities) == 0:
             return FALLBACK_LEAD_S
-        margin = max(QUEUE_MARGIN, math.ceil(CLOCK_SLACK_HOST_S * self.time_scale() * self.rate_hz))
+        # A clock-rate estimate a hair above the true scale must not cost a whole point of queue.
+        margin = max(QUEUE_MARGIN, math.ceil(CLOCK_SLACK_HOST_S * self.time_scale() * self.rate_hz - 0.05))
         lead = (min(capacities) - margin) / self.rate_hz
         limits = [info.lead_max for info in infos if info.lead_max > 0]
         if limits:
