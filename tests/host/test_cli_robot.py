@@ -98,7 +98,7 @@ def _interrupt(*_args, **_kwargs):
 
 
 @pytest.mark.parametrize("where", ["tdcr.motion.Streamer.check_ready",  # waiting to see ARMED
-                                   "tdcr.cli.robot._ProgressPrinter.__init__"])  # before streaming
+                                   "tdcr.motion.Streamer.__init__"])  # armed, before streaming
 def test_ctrl_c_after_arming_but_before_streaming_disarms(fake, capsys, monkeypatch, where):
     # Armed controllers without setpoints hold for ARM_IDLE_MS (30 s): a Ctrl-C between the arm
     # and the first setpoint must disarm them like one during the motion does.
@@ -114,7 +114,7 @@ def test_ctrl_c_after_arming_but_before_streaming_disarms(fake, capsys, monkeypa
 def test_ctrl_c_in_a_command_that_never_armed_leaves_the_state_alone(fake, capsys, monkeypatch):
     # Another `tdcr` may be driving the robot: `tdcr status` interrupted must not disarm it.
     assert tdcr(fake, "home") == 0 and tdcr(fake, "arm") == 0
-    monkeypatch.setattr("tdcr.cli.robot._request_controller_status", _interrupt)
+    monkeypatch.setattr("tdcr.session.Session._request_controller_status", _interrupt)
     assert tdcr(fake, "status") == 130
     assert "interrupted" in capsys.readouterr().err
     assert fake.state == ARMED
@@ -137,9 +137,12 @@ def test_status_lists_state_faults_cables_and_tip(fake, capsys):
     out = capsys.readouterr().out
     assert "controller 0 (segment 0) on udpout:127.0.0.1" in out
     assert "DISARMED, faults: NOT_HOMED" in out and "220.00 220.00 220.00 mm" in out
-    assert "tip +0.0000 +0.0000 +0.2200 m" in out
+    # Before homing the cable lengths mean nothing: no tip from them.
+    assert "tip unknown: controller 0 (segment 0) not homed" in out and "tip +" not in out
     # The fake reports ticks of 20 us on average, 50 us at most, in a 1 ms period.
     assert "loop: tick avg 20 us, max 50 us of 1000 us; setpoints 0 accepted, 0 rejected" in out
+    assert tdcr(fake, "home") == 0 and tdcr(fake, "status", "--robot", "prototype") == 0
+    assert "tip +0.0000 +0.0000 +0.2200 m" in capsys.readouterr().out
 
 
 def test_status_json_carries_the_loop_health(fake, capsys):

@@ -94,7 +94,7 @@ def test_waypoints_refuse_or_stretch_steps_above_the_speed_limit(proto):
     c = proto.cables_from_arcs([Arc(0.22, 4.0, 0.0)])
     slow = waypoints(proto, [0, 10, 20], [a, b, c])
     assert slow.duration == 20 and np.allclose(slow.sample(15)[0], (b + c) / 2)
-    with pytest.raises(MotionError, match="rows 2 -> 3"):
+    with pytest.raises(MotionError, match="rows 3 -> 4"):  # data rows of a file: its header is row 1
         waypoints(proto, [0, 10, 10.1], [a, b, c])
     stretched = waypoints(proto, [0, 10, 10.1], [a, b, c], stretch=True)
     assert stretched.duration > 11

@@ -115,6 +115,7 @@ def test_status_and_move_drive_a_calibrated_robot_through_nominal_controllers(fa
     robot = load_robot(path)
     model = KinematicModel(robot)
     argv = ["--connect", fake.connection, "--timeout", "2", "--robot", str(path)]
+    assert main(["home", *argv]) == 0
     assert main(["status", *argv]) == 0
     out = capsys.readouterr().out
     assert "tip unknown" not in out  # the boards' nominal geometry matches the file's [[segments]]
@@ -123,7 +124,6 @@ def test_status_and_move_drive_a_calibrated_robot_through_nominal_controllers(fa
     assert "tip " + " ".join(f"{round(v, 4) + 0.0:+.4f}" for v in tip) + " m" in out
     assert not np.allclose(tip, [0, 0, 0.22], atol=1e-3)  # at home the calibrated robot is not straight
     # A move: the cables it commands are the calibrated model's (offsets, stretch included).
-    assert main(["home", *argv[:4]]) == 0
     target = model.tip_from_cables(model.cables_from_arcs([Arc(robot.segments[0].length, 2.0, 0.5)]))
     code = main(["move", *argv, "--position", ",".join(f"{v:.6f}" for v in target), "--arm", "--speed-scale", "0.9"])
     out = capsys.readouterr()

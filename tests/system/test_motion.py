@@ -81,8 +81,12 @@ def test_play_a_trajectory_file_and_record_it(start_sim, tmp_path):
     too_fast = tdcr("play", str(plan), "--arm")
     assert too_fast.returncode != 0 and "--stretch" in too_fast.stderr
     plan.write_text("t,kappa1,phi1\n0,0,0\n4,2.0,0.5\n8,3.0,1.5\n13,0,0\n")
-    played = tdcr("play", str(plan), "--arm", "--record", str(recording))
+    # Within speed now, but a cable reverses at the corner of row 3 faster than max_acceleration.
+    sharp = tdcr("play", str(plan), "--arm")
+    assert sharp.returncode == 4 and "row 3:" in sharp.stderr and "max_acceleration" in sharp.stderr, sharp.stderr
+    played = tdcr("play", str(plan), "--arm", "--stretch", "--record", str(recording))
     assert played.returncode == 0, played.stderr
+    assert "slowed for max_acceleration" in played.stdout, played.stdout
     report = tdcr("validate", str(recording), "--json")
     assert report.returncode == 0, report.stderr
     rmse = next(iter(json.loads(report.stdout).values()))

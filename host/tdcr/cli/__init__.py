@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import os
 import signal
 import sys
 import threading
@@ -65,26 +66,48 @@ def _raise_interrupt(_signum, _frame) -> None:
     raise KeyboardInterrupt
 
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
 @contextlib.contextmanager
-def _sigterm_as_ctrl_c():
-    """`kill` (SIGTERM) stops a command the way Ctrl-C does: a motion disarms the controllers
-    and says so, instead of dying and leaving them to their watchdog fault."""
+def _stop_signals_as_ctrl_c():
+    """`kill` (SIGTERM) and a closed terminal (SIGHUP) stop a command the way Ctrl-C does: a
+    motion disarms the controllers and says so, instead of dying and leaving them armed to their
+    watchdog fault."""
     if threading.current_thread() is not threading.main_thread():
         yield  # only the main thread may install handlers
         return
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    previous = {sig: signal.signal(sig, _raise_interrupt) for sig in STOP_SIGNALS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _quiet_stdout() -> None:
+    """After a reader closed our stdout (`tdcr status | head`), send the rest nowhere: Python
+    would otherwise fail again flushing it at exit."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with _sigterm_as_ctrl_c():
+        with _stop_signals_as_ctrl_c():
             code = args.func(args)
+    except BrokenPipeError:
+        # The reader of our output left. A motion was stopped and disarmed on the way out
+        # (tdcr/session.py); say so where it can still be read.
+        _quiet_stdout()
+        print("tdcr: output closed (broken pipe): stopped; anything this command armed was disarmed",
+              file=sys.stderr)
+        return 141
     except TdcrError as exc:
         # One clear line on stderr; the traceback helps nobody at the robot.
         print(f"tdcr: error: {exc}", file=sys.stderr)

@@ -12,13 +12,8 @@ import time
 
 import numpy as np
 
-from tdcr import protocol
-from tdcr.errors import CommandError, LinkError, MotionError, UsageError
-from tdcr.robot import load_robot
-
-ARMED, DISARMED, HOMING, FAULT, ESTOP = 3, 1, 2, 4, 5
-FAULT_NOT_HOMED = 256
-HOME_METHODS = {"end-stop": 0, "current": 1}
+from tdcr.errors import CommandError, MotionError, UsageError
+from tdcr.session import HOME_METHODS
 
 
 # --- options shared by every command -----------------------------------------------------------
@@ -69,13 +64,17 @@ def register(subparsers) -> None:
                            ("estop", "emergency stop: outputs off at once on every controller"),
                            ("clear", "clear latched faults and leave FAULT / ESTOP for DISARMED")):
         parser = subparsers.add_parser(name, help=helptext)
-        _common(parser, robot=False)
+        _common(parser)
         parser.set_defaults(func=run_simple, action=name)
 
     home = subparsers.add_parser("home", help="reference the actuators (homing) and wait for it")
-    _common(home, robot=False)
+    _common(home)
     home.add_argument("--method", choices=sorted(HOME_METHODS), default="end-stop",
-                      help="end-stop: drive to the retracted stops; current: declare this pose home")
+                      help="end-stop: drive to the retracted stops; current: declare this pose home "
+                           "(needs --yes on a real robot)")
+    home.add_argument("--yes", action="store_true",
+                      help="with --method current: I confirm the robot is straight with every actuator "
+                           "at home_position")
     home.add_argument("--no-wait", action="store_true", help="return once homing has started")
     home.set_defaults(func=run_home)
 
@@ -133,137 +132,42 @@ def register(subparsers) -> None:
 
 # --- helpers -------------------------------------------------------------------------------------
 
-def _sim_state():
-    try:
-        from tdcr import sim
-        return sim.read_state()
-    except Exception:  # no sim module or no state: commands then need --connect
-        return None
-
-
-def _connections(args) -> list[str]:
-    if args.connect:
-        return args.connect
-    from tdcr import sim
-    running = sim.running_connections()
-    if not running:
-        raise LinkError("no --connect given and no sim running: start one with `tdcr sim start` or "
-                        "pass --connect CONN once per controller")
-    return running
-
-
-def _robot(args):
-    name = getattr(args, "robot", None)
-    if name is None and not args.connect:
-        state = _sim_state()
-        name = getattr(state, "robot", None)
-    return load_robot(name)
-
-
 @contextlib.contextmanager
-def _connect(args, sync_clocks: bool = True):
-    """The link to the robot for one command; closed at the end. A Ctrl-C after the command armed
-    or homed the controllers disarms them, wherever it lands (planning, the seed table, a file)."""
-    from tdcr.link import RobotLink
-    from tdcr.motion.streamer import disarm_after_interrupt
-    with RobotLink.connect(_connections(args), timeout=args.timeout, sync_clocks=sync_clocks) as link:
-        # The first telemetry shows where the robot is; without it no command can check its state.
-        link.telemetry.wait(lambda t: all(c.component_id in t.heartbeats for c in link.controllers), 1.5)
-        try:
-            yield link
-        except KeyboardInterrupt:
-            if not link.started_motion:
-                raise
-            raise disarm_after_interrupt(link) from None
+def _session(args, sync_clocks: bool = True):
+    """The robot session of one command (tdcr/session.py does the work); closed, and disarmed if
+    it armed anything, at the end."""
+    from tdcr.session import connect
+    with connect(getattr(args, "robot", None), args.connect, timeout=args.timeout,
+                 sync_clocks=sync_clocks) as session:
+        yield session
 
 
-def _check_robot_matches(robot, link) -> None:
-    """The robot file and the controllers must describe the same segments, or IK drives the wrong cables.
-    Compared are the file's [[segments]] as written, what `tdcr flash` gave the boards: a
-    [calibration] refines the host's model only (docs/robot.md)."""
-    for k, seg in enumerate(robot.nominal_segments):
-        info = link.segments.get(k)
-        if info is None:
-            raise LinkError(f"{robot.source}: segment {k} has no controller on the link (segments there: "
-                            f"{sorted(link.segments) or 'none'}); check --connect or `tdcr sim status`")
-        if seg.tendon_count != 3:
-            raise LinkError(f"{robot.source}: segment {k} has {seg.tendon_count} tendons; controllers drive 3")
-        checks = [("length", seg.length, info.length), ("tendon_radius", seg.tendon_radius, info.tendon_radius)]
-        # Angles compared as directions: the firmware keeps -360..360 deg, the file 0..360.
-        checks += [(f"tendon angle {i} (deg)", math.degrees(a) % 360.0,
-                    math.degrees(a) % 360.0 + math.remainder(math.degrees(b - a), 360.0))
-                   for i, (a, b) in enumerate(zip(seg.tendon_angles, info.tendon_angles))]
-        for what, ours, theirs in checks:
-            if not math.isclose(ours, theirs, rel_tol=1e-3, abs_tol=1e-5):
-                raise LinkError(f"segment {k}: {what} is {ours:.6g} in {robot.source} but {theirs:.6g} on "
-                                f"{link.controller_of(k).name}: fix the robot file or reassign the controller "
-                                f"with `tdcr flash --segment {k}`")
-    extra = sorted(set(link.segments) - set(range(len(robot.segments))))
-    if extra:
-        raise LinkError(f"controllers drive segments {extra} that {robot.source} does not have: "
-                        f"use the matching --robot file")
+def _stream_settings(args):
+    """--speed-scale, --rate, --lead, checked before anything connects or arms."""
+    from tdcr.session import StreamSettings
+    return StreamSettings(args.speed_scale, args.rate, args.lead).check()
 
 
-def _measured_cables(link, model) -> np.ndarray:
-    if not link.telemetry.wait(lambda t: all(k in t.cable_states for k in range(model.segment_count)), 1.5):
-        missing = [k for k in range(model.segment_count) if k not in link.telemetry.cable_states]
-        raise LinkError(f"no TDCR_CABLE_STATE from segments {missing}: is telemetry enabled on the controllers?")
-    states = link.telemetry.newest_cable_states()
-    return np.concatenate([np.asarray(states[k].length[:s.stop - s.start]) for k, s in enumerate(model.slices)])
-
-
-def _blockers(link) -> list[tuple[str, str]]:
-    """Why the robot cannot move now, per controller: (kind, sentence with the command that fixes it).
-    kind is "fault", "not homed", "homing" or "not armed"."""
-    from tdcr.link import state_name
-    found = []
-    for controller in link.controllers:
-        state = link.state(controller)
-        flags = link.fault_flags(controller)
-        if state in (ESTOP, FAULT) or flags & ~FAULT_NOT_HOMED:
-            found.append(("fault", f"{controller.name} is {state_name(state)} with faults "
-                                   f"{', '.join(protocol.fault_names(flags)) or 'none'}: remove the cause, "
-                                   f"then `tdcr clear` and `tdcr arm`"))
-        elif flags & FAULT_NOT_HOMED:
-            found.append(("not homed", f"{controller.name} is not homed: run `tdcr home`"))
-        elif state == HOMING:
-            found.append(("homing", f"{controller.name} is still homing: wait for `tdcr home` to finish"))
-        elif state != ARMED:
-            found.append(("not armed", f"{controller.name} is {state_name(state)}: run `tdcr arm` right "
-                                       f"before, or pass --arm"))
-    return found
-
-
-def _refuse_unless_ready(link, arm: bool, what: str) -> None:
-    """MotionError with the remedies unless every controller is armed (or only needs arming and
-    the user asked for it with --arm)."""
-    blocking = [text for kind, text in _blockers(link) if not (arm and kind == "not armed")]
-    if blocking:
-        raise MotionError(f"refusing to {what}: " + "; ".join(blocking))
-
-
-def _start_streamer(args, link, model):
-    """Arm, or claim controllers armed already (`tdcr arm` released them), as the last thing before
-    streaming (armed controllers without setpoints disarm after their watchdog time), and the
-    streamer. Refused, naming it, when another host drives them."""
-    from tdcr.motion import Streamer
-    link.arm()
-    return Streamer(link, model.slices, rate_hz=args.rate, lead_time=args.lead)
+def _check_output(path) -> None:
+    """An output file that cannot be written refuses the command before it connects."""
+    if path is None:
+        return
+    import pathlib
+    folder = pathlib.Path(path).expanduser().resolve().parent
+    if not folder.is_dir():
+        raise UsageError(f"{path}: cannot write: folder {folder} does not exist")
 
 
 class _ProgressPrinter:
     """One progress line, rewritten in place on a terminal, every ~0.5 s on a pipe."""
 
-    def __init__(self, model, out=None, recorder=None):
+    def __init__(self, model, out=None):
         self.model = model
         self.out = out or sys.stdout
-        self.recorder = recorder
         self._last = 0.0
         self._tty = self.out.isatty()
 
     def __call__(self, progress) -> None:
-        if self.recorder is not None and progress.robot_now >= 0:
-            self.recorder.sample(progress.robot_now)
         now = time.monotonic()
         if now - self._last < (0.1 if self._tty else 0.5):
             return
@@ -283,73 +187,14 @@ class _ProgressPrinter:
             self.out.write("\n")
 
 
-class _Recorder:
-    """Rows of a recording from the newest telemetry, at a fixed rate on the robot's clock."""
-
-    def __init__(self, path, link, model, robot_name: str, rate: float):
-        from tdcr.motion.files import RecordingWriter
-        self.link = link
-        self.model = model
-        self.writer = RecordingWriter(path, model.actuator_count, robot_name)
-        self.period = 1.0 / rate
-        self._next = 0.0
-        self._start_host = time.monotonic()
-        import statistics
-        self._scale = statistics.median(c.clock.map.rate for c in link.controllers)
-
-    def sample(self, robot_time: float | None = None) -> None:
-        if robot_time is None:
-            robot_time = (time.monotonic() - self._start_host) * self._scale
-        if robot_time < self._next:
-            return
-        self._next = robot_time + self.period
-        states = self.link.telemetry.newest_cable_states()
-        if not all(k in states for k in range(self.model.segment_count)):
-            return
-        lengths = np.concatenate([states[k].length[:s.stop - s.start] for k, s in enumerate(self.model.slices)])
-        setpoints = np.concatenate([states[k].length_setpoint[:s.stop - s.start]
-                                    for k, s in enumerate(self.model.slices)])
-        try:
-            tip = self.model.tip_from_cables(lengths)
-            target = self.model.tip_from_cables(setpoints)
-        except MotionError:
-            return  # a sample no arc explains (e.g. before homing): not a pose to record
-        first = states[0]
-        state = max(self.link.state(c) or 0 for c in self.link.controllers)
-        faults = 0
-        for controller in self.link.controllers:
-            faults |= self.link.fault_flags(controller)
-        self.writer.write(robot_time, tip, target, state if first else 0, faults, lengths, setpoints)
-
-    def close(self) -> None:
-        self.writer.close()
+def _say_moving(trajectory) -> None:
+    print(f"moving: {trajectory.duration:.2f} s on the robot's clock, paced by {trajectory.pace}", flush=True)
 
 
-def _report_motion(model, link, target_tip, result) -> None:
-    measured = result.measured
-    if measured is None:
-        return
-    tip = model.tip_from_cables(measured)
-    line = f"done in {result.host_seconds:.2f} s ({result.robot_seconds:.2f} s on the robot's clock): tip " \
-           + " ".join(f"{round(v, 4) + 0.0:+.4f}" for v in tip) + " m"
-    if target_tip is not None:
-        line += f", {np.linalg.norm(tip - target_tip) * 1000:.2f} mm from the target"
-    if not result.settled:
-        line += " (cables still settling)"
-    if result.late_ticks:
-        line += f"; {result.late_ticks} setpoints sent late (host too busy?)"
-    if result.dropped:
-        line += f"; the controllers dropped {result.dropped} setpoints as late or beyond their queue"
-    print(line)
-
-
-def _finish_motion(link) -> None:
-    """Disarm after a motion: the host stops streaming now, and a controller left armed without
-    setpoints would disarm itself after its watchdog with a latched fault."""
-    problems = link.stop_all(estop=False)
-    if problems:
-        raise LinkError("motion done, but disarming failed: " + "; ".join(problems))
+def _finish(report) -> int:
+    print(report.summary())
     print("disarmed: the lead screws hold the pose (`tdcr arm` or --arm before the next motion)")
+    return 0
 
 
 def _parse_position(text: str) -> np.ndarray:
@@ -362,60 +207,11 @@ def _parse_position(text: str) -> np.ndarray:
     return np.array(values)
 
 
-def _run_stream(args, link, model, trajectory, target_tip, robot_name) -> int:
-    streamer = _start_streamer(args, link, model)
-    recorder = _Recorder(args.record, link, model, robot_name, 20.0) if args.record else None
-    printer = _ProgressPrinter(model, recorder=recorder)
-    print(f"moving: {trajectory.duration:.2f} s on the robot's clock, paced by {trajectory.pace}")
-    try:
-        result = streamer.run(trajectory, on_progress=printer)
-    finally:
-        printer.finish()
-        if recorder is not None:
-            recorder.close()
-    _report_motion(model, link, target_tip, result)
-    _finish_motion(link)
-    return 0
-
-
 # --- commands ------------------------------------------------------------------------------------
 
 def run_status(args) -> int:
-    from tdcr.link import health, state_name
-    from tdcr.motion import KinematicModel
-    robot = _robot(args)
-    with _connect(args, sync_clocks=False) as link:
-        link.telemetry.wait(lambda t: all(k in t.cable_states for k in link.segments), 1.0)
-        _request_controller_status(link)
-        states = link.telemetry.newest_cable_states()
-        report = {"robot": robot.name, "controllers": []}
-        for controller in link.controllers:
-            flags = link.fault_flags(controller)
-            status = link.telemetry.statuses.get(controller.component_id)
-            entry = {
-                "name": controller.name, "component": controller.component_id,
-                "connection": controller.channel.connection, "board": controller.board,
-                "firmware": controller.segments[0].firmware_version_text if controller.segments else "",
-                "state": state_name(link.state(controller)), "faults": protocol.fault_names(flags),
-                "fault_help": health.fault_remedies(flags),
-                "loop": _loop_health(status), "losses": health.losses(status),
-                "commander": health.commander(status),
-                "segments": {},
-            }
-            for info in controller.segments:
-                cable = states.get(info.segment)
-                entry["segments"][info.segment] = None if cable is None else {
-                    "length": list(cable.length), "setpoint": list(cable.length_setpoint),
-                    "queue_depth": cable.queue_depth}
-            report["controllers"].append(entry)
-        try:
-            _check_robot_matches(robot, link)
-            model = KinematicModel(robot, link.segments)
-            report["tip"] = model.tip_from_cables(_measured_cables(link, model)).tolist()
-        except (LinkError, MotionError) as exc:
-            report["tip"] = None
-            report["tip_problem"] = str(exc)
-        report["log"] = [f"[{e.component_id}] {e.text}" for e in link.telemetry.log]
+    with _session(args, sync_clocks=False) as session:
+        report = session.status()
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
@@ -427,11 +223,11 @@ def run_status(args) -> int:
         if loop is None:
             print("  loop: no TDCR_CONTROLLER_STATUS received")
         else:
-            print(f"  loop: tick avg {loop['tick_avg_us']} us, max {loop['tick_max_us']} us of "
-                  f"{loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
+            print(f"  loop: tick avg {_microseconds(loop['tick_avg_us'])}, max {_microseconds(loop['tick_max_us'])} "
+                  f"of {loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
                   f"{loop['setpoints_rejected']} rejected, {loop['setpoints_dropped']} dropped (late or queue "
                   f"full); last reset {loop['reset_cause']}")
-        print(f"  {health.loss_line(entry['losses'])}")
+        print(f"  {_loss_line(entry['losses'])}")
         if entry["commander"] is not None:
             print(f"  driven by {entry['commander']['text']}")
         for line in entry["fault_help"]:
@@ -451,52 +247,32 @@ def run_status(args) -> int:
     return 0
 
 
-def _request_controller_status(link) -> None:
-    """Ask controllers not yet heard for TDCR_CONTROLLER_STATUS (sent at 1 Hz), then wait briefly."""
-    from tdcr.link.identity import MAV_CMD_REQUEST_MESSAGE
-    for controller in link.controllers:
-        if controller.component_id not in link.telemetry.statuses:
-            try:
-                controller.commands.send(MAV_CMD_REQUEST_MESSAGE,
-                                         [protocol.MAVLINK_MSG_ID_TDCR_CONTROLLER_STATUS],
-                                         timeout=0.3, retries=1)
-            except LinkError:
-                pass  # the line for it says "no TDCR_CONTROLLER_STATUS received"
-    link.telemetry.wait(lambda t: all(c.component_id in t.statuses for c in link.controllers), 1.0)
+def _microseconds(value) -> str:
+    # The sim's loop runs in well under a microsecond of host CPU: 0 would read as "not measured".
+    return "<1 us" if value == 0 else f"{value} us"
 
 
-def _loop_health(status) -> dict | None:
-    """The control loop's timing and the setpoint counters from one TDCR_CONTROLLER_STATUS."""
-    if status is None:
-        return None
-    return {"period_us": status.loop_period, "tick_avg_us": status.loop_time_avg,
-            "tick_max_us": status.loop_time_max, "setpoints_accepted": status.setpoints_accepted,
-            "setpoints_rejected": status.setpoints_rejected, "setpoints_dropped": status.setpoints_dropped,
-            "reset_cause": protocol.enum_name("TDCR_RESET_CAUSE", status.reset_cause)}
+def _loss_line(losses) -> str:
+    from tdcr.link import health
+    return health.loss_line(losses)
 
 
 def run_simple(args) -> int:
-    with _connect(args, sync_clocks=False) as link:
+    with _session(args, sync_clocks=False) as session:
         try:
             if args.action == "arm":
-                blocking = [text for kind, text in _blockers(link) if kind != "not armed"]
-                if blocking:
-                    raise MotionError("cannot arm: " + "; ".join(blocking))
-                link.arm()
-                link.release()  # the next command's host (`tdcr move`, another process) claims them
+                session.arm(release=True)  # the next command's host (`tdcr move`, another process) claims them
                 print("armed and holding: start a motion (`tdcr move`, `play`, `jog`) within ARM_IDLE_MS "
                       "(30 s by default), else the controllers disarm by themselves; the first host "
                       "to stream drives them")
             elif args.action == "disarm":
-                link.disarm()
+                session.disarm()
                 print("disarmed")
             elif args.action == "estop":
-                problems = link.stop_all(estop=True)
-                if problems:
-                    raise LinkError("; ".join(problems))
+                session.estop()
                 print("e-stopped: outputs off; `tdcr clear` to return to DISARMED")
             else:
-                link.clear_faults()
+                session.clear()
                 print("faults cleared: controllers DISARMED")
         except CommandError as exc:
             hint = {"arm": "see `tdcr status` for state and faults",
@@ -507,152 +283,85 @@ def run_simple(args) -> int:
 
 
 def run_home(args) -> int:
-    from tdcr.link import state_name
-    with _connect(args, sync_clocks=False) as link:
-        link.home(HOME_METHODS[args.method])
-        print(f"homing ({args.method}) started on {len(link.controllers)} controller(s)")
-        if args.no_wait:
-            return 0
-        deadline = time.monotonic() + 600.0
-        acked = time.monotonic()  # every controller has acknowledged: it is homing now
-        seen_homing: set[int] = set()
-
-        def done_homing(controller) -> bool:
-            report = link.report_since(controller, acked)
-            if report is None:
-                return False
-            state, flags = report
-            if state == HOMING:
-                seen_homing.add(controller.component_id)
-                return False
-            # Only reports received after the ack count: when the link stalls, the newest report
-            # is one from before the command (DISARMED, not homed), not the end of homing. Should
-            # such a report still come after the ack (reordered), wait for HOMING or its end.
-            return (controller.component_id in seen_homing or state != DISARMED
-                    or not flags & FAULT_NOT_HOMED)
-
-        def finished(_):
-            return all(done_homing(c) for c in link.controllers)
-
-        while not link.telemetry.wait(finished, 1.0):
-            link.check_alive(timeout=3.0)
-            if time.monotonic() > deadline:
-                raise LinkError("homing did not finish within 10 minutes")
-            print("  homing: " + ", ".join(f"{c.name} {state_name(link.state(c))}" for c in link.controllers))
-        # Judged on the reports that ended the wait, not on a newer mix of messages.
-        final = [(c, *link.report_since(c, acked)) for c in link.controllers]
-        failed = [(c, state, flags) for c, state, flags in final if state != DISARMED or flags]
-        if failed:
-            raise MotionError("homing failed: " + "; ".join(
-                f"{c.name} is {state_name(state)} ({', '.join(protocol.fault_names(flags))})"
-                for c, state, flags in failed) + "; see `tdcr status` for the controllers' messages")
-        print("homed: every controller DISARMED without faults (`tdcr arm` to move)")
+    with _session(args, sync_clocks=False) as session:
+        if args.method == "current" and not args.yes and not session._all_sim():
+            raise UsageError("--method current declares the present pose home: only right when the robot is "
+                             "straight with every actuator at home_position. Say so with --yes, or home on the "
+                             "end stops (the default method)")
+        print(f"homing ({args.method}) started on {len(session.link.controllers)} controller(s)", flush=True)
+        session.home(args.method, wait=not args.no_wait, straight=args.yes,
+                     on_wait=lambda line: print("  " + line, flush=True))
+        if not args.no_wait:
+            print("homed: every controller DISARMED without faults (`tdcr arm` to move)")
     return 0
 
 
 def run_move(args) -> int:
-    from tdcr.motion import KinematicModel, joint_move, line_move, make_profile
     target = _parse_position(args.position)
-    robot = _robot(args)
-    with _connect(args) as link:
-        _check_robot_matches(robot, link)
-        model = KinematicModel(robot, link.segments)
-        _refuse_unless_ready(link, args.arm, "move")
-        start = _measured_cables(link, model)
-        profile = make_profile(args.profile)
-        tolerance = args.tolerance / 1000.0
-        if args.path == "line":
-            trajectory = line_move(model, start, target, args.speed_scale, profile, goal_tolerance=tolerance)
-        else:
-            outcome = model.solve(target, near_cables=start)
-            if not outcome.reachable and outcome.error > tolerance:
-                raise MotionError(outcome.reason(target))
-            trajectory = joint_move(model, start, outcome.cables, args.speed_scale, profile)
-        return _run_stream(args, link, model, trajectory, target, robot.name)
+    if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
+        raise UsageError(f"--tolerance {args.tolerance:g}: a distance in mm >= 0")
+    settings = _stream_settings(args)
+    _check_output(args.record)
+    with _session(args) as session:
+        model = session.model
+        printer = _ProgressPrinter(model)
+        try:
+            report = session.move(position=target, path=args.path, profile=args.profile,
+                                  tolerance=args.tolerance / 1000.0, arm=args.arm, record=args.record,
+                                  on_progress=printer, on_start=_say_moving, speed_scale=settings.speed_scale,
+                                  rate=settings.rate, lead=settings.lead)
+        finally:
+            printer.finish()
+        return _finish(report)
 
 
 def run_play(args) -> int:
-    from tdcr.kinematics import Arc
-    from tdcr.motion import KinematicModel, concatenate, joint_move, waypoints
-    from tdcr.motion.files import read_play_file
-    robot = _robot(args)
-    play = read_play_file(args.file, [s.length for s in robot.segments])
-    with _connect(args) as link:
-        _check_robot_matches(robot, link)
-        model = KinematicModel(robot, link.segments)
-        _refuse_unless_ready(link, args.arm, "move")
-        if play.positions is not None:
-            cables, tips = [], []
-            near = _measured_cables(link, model)
-            for row, tip in enumerate(play.positions):
-                outcome = model.solve(tip, near_cables=near)
-                if not outcome.reachable:
-                    raise MotionError(f"{args.file}: row {row + 2}: {outcome.reason(tip)}")
-                cables.append(outcome.cables)
-                near = outcome.cables
-                tips.append(tip)
-            tips = np.array(tips)
-        else:
-            cables = [model.cables_from_arcs([Arc(*arc) for arc in row]) for row in play.arcs]
-            tips = np.array([model.tip_from_cables(c) for c in cables])
-        start = _measured_cables(link, model)
-        approach = joint_move(model, start, cables[0], args.speed_scale)
-        approach.tips = np.array([model.tip_from_cables(start), tips[0]]) if len(approach.knots) == 2 else tips[:1]
-        timed = waypoints(model, play.times, cables, args.speed_scale, stretch=args.stretch, tips=tips)
-        trajectory = concatenate([approach, timed])
-        return _run_stream(args, link, model, trajectory, tips[-1], robot.name)
+    settings = _stream_settings(args)
+    _check_output(args.record)
+    with _session(args) as session:
+        printer = _ProgressPrinter(session.model)
+        try:
+            report = session.play(args.file, stretch=args.stretch, arm=args.arm, record=args.record,
+                                  on_progress=printer, on_start=_say_moving, speed_scale=settings.speed_scale,
+                                  rate=settings.rate, lead=settings.lead)
+        finally:
+            printer.finish()
+        return _finish(report)
 
 
 def run_record(args) -> int:
-    from tdcr.motion import KinematicModel
-    robot = _robot(args)
-    if args.duration is not None and not args.duration > 0:
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError("--duration must be > 0 s")
-    with _connect(args) as link:
-        _check_robot_matches(robot, link)
-        model = KinematicModel(robot, link.segments)
-        _measured_cables(link, model)
-        recorder = _Recorder(args.file, link, model, robot.name, args.sample_rate)
-        print(f"recording to {args.file}" + (f" for {args.duration:g} s" if args.duration else ", Ctrl-C to stop"))
-        try:
-            while args.duration is None or (time.monotonic() - recorder._start_host) * recorder._scale < args.duration:
-                recorder.sample()
-                link.check_alive(timeout=3.0)
-                time.sleep(min(0.01, recorder.period / recorder._scale / 2))
-        except KeyboardInterrupt:
-            pass
-        finally:
-            recorder.close()
-        print(f"{recorder.writer.rows} rows written to {args.file}")
+    _check_output(args.file)
+    with _session(args) as session:
+        print(f"recording to {args.file}" + (f" for {args.duration:g} s" if args.duration else ", Ctrl-C to stop"),
+              flush=True)
+        rows = session.record(args.file, args.duration, args.sample_rate)
+        print(f"{rows} rows written to {args.file}")
     return 0
 
 
 def run_jog(args) -> int:
-    from tdcr.motion import KinematicModel
     from tdcr.motion.jog import JogFeed, KeyReader, controller_lines
     if not 0 < args.step <= 50:
         raise UsageError("--step must be in (0, 50] mm")
-    robot = _robot(args)
-    with _connect(args) as link:
-        _check_robot_matches(robot, link)
-        model = KinematicModel(robot, link.segments)
-        _refuse_unless_ready(link, args.arm, "jog")
-        streamer = _start_streamer(args, link, model)
+    settings = _stream_settings(args)
+    _check_output(args.record)
+    with _session(args) as session:
+        model = session.model
+        session._refuse_unless_ready(args.arm, "jog")
         keys = KeyReader(sys.stdin.fileno())
-        feed = JogFeed(model, _measured_cables(link, model), keys, sys.stdout,
-                       status=lambda: controller_lines(link), speed_scale=args.speed_scale,
-                       step=args.step / 1000.0)
-        recorder = _Recorder(args.record, link, model, robot.name, 20.0) if args.record else None
         try:
+            feed = JogFeed(model, session.cables(), keys, sys.stdout,
+                           status=lambda: controller_lines(session.link), speed_scale=settings.speed_scale,
+                           step=args.step / 1000.0)
             feed.draw(force=True)
-            streamer.stream(feed, on_progress=(lambda p: p.robot_now >= 0 and recorder.sample(p.robot_now))
-                            if recorder else None)
+            report = session.stream(feed, arm=args.arm, record=args.record, settings=settings)
         finally:
-            keys.close()
-            if recorder is not None:
-                recorder.close()
+            keys.close()  # the terminal gets its echo back, whatever ended the jog
         feed.draw(force=True)
-        _finish_motion(link)
+        print("disarmed: the lead screws hold the pose (`tdcr arm` or --arm before the next motion)")
+        del report
     return 0
 
 

@@ -55,6 +55,7 @@ class KinematicModel:
         self.cable_min = np.array(self._ik.limits.cable_min, dtype=float)
         self.cable_max = np.array(self._ik.limits.cable_max, dtype=float)
         self.speed_max = np.full(self.actuator_count, robot.actuator.max_speed)
+        self.acceleration_max = np.full(self.actuator_count, robot.actuator.acceleration_limit)
         for index, info in (segment_infos or {}).items():
             if index >= len(self.slices):
                 continue

@@ -26,10 +26,11 @@ JUMP_FACTOR = 5.0
 
 
 class Profile:
-    """A time scaling s(tau) from 0 to 1 over tau in [0, 1], with its peak ds/dtau."""
+    """A time scaling s(tau) from 0 to 1 over tau in [0, 1], with its peak ds/dtau and |d2s/dtau2|."""
 
     name = "profile"
     peak_rate = 1.0
+    peak_accel = 1.0
 
     def position(self, tau: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -43,6 +44,7 @@ class MinimumJerk(Profile):
 
     name = "min-jerk"
     peak_rate = 1.875
+    peak_accel = 10.0 / math.sqrt(3.0)  # at tau = (3 - sqrt 3) / 6
 
     def position(self, tau):
         return tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
@@ -61,6 +63,7 @@ class Trapezoid(Profile):
             raise ValueError("ramp must be in (0, 0.5]")
         self.ramp = ramp
         self.peak_rate = 1.0 / (1.0 - ramp)
+        self.peak_accel = self.peak_rate / ramp
 
     def position(self, tau):
         a, v = self.ramp, self.peak_rate
@@ -195,7 +198,33 @@ def time_scaled_path(model: KinematicModel, knots: np.ndarray, speed_scale: floa
     duration = profile.peak_rate * float(slope[worst_piece, worst_actuator] / limit[worst_actuator])
     pace = (f"actuator {worst_actuator} at {limit[worst_actuator] * 1000:.2f} mm/s "
             f"({speed_scale:.0%} of rated, {SPEED_MARGIN:.0%} margin), {profile.name} profile")
-    return Trajectory(knots, param, duration, profile, tips, pace=pace)
+    # A short move at full speed would need more acceleration than the actuator has: the
+    # profile's acceleration is slope * s'' / T^2, so T grows until the worst actuator's fits.
+    accel_limit = model.acceleration_max * SPEED_MARGIN
+    need = np.sqrt(slope.max(axis=0) * profile.peak_accel / accel_limit)
+    if need.max() > duration:
+        duration = float(need.max())
+        worst = int(np.argmax(need))
+        pace = (f"actuator {worst} at {accel_limit[worst] * 1000:.0f} mm/s^2 ({SPEED_MARGIN:.0%} of its "
+                f"max_acceleration), {profile.name} profile")
+    trajectory = Trajectory(knots, param, duration, profile, tips, pace=pace)
+    _slow_for_corners(model, trajectory, SPEED_MARGIN)
+    return trajectory
+
+
+def _slow_for_corners(model: KinematicModel, trajectory: Trajectory, margin: float) -> None:
+    """Lengthen a multi-knot path whose corners (a cable turning around between knots) change an
+    actuator's speed faster than max_acceleration allows: a velocity step shrinks as 1/duration."""
+    from tdcr.motion.limits import speed_changes
+    if len(trajectory.knots) < 3 or trajectory.duration <= 0:
+        return
+    for _ in range(4):
+        _, _, change, allowed, _ = speed_changes(model, trajectory)
+        ratio = float((change / (allowed * margin)).max())
+        if ratio <= 1.0:
+            return
+        trajectory.duration *= ratio * 1.01
+        trajectory.pace += f"; slowed {ratio:.2f}x for corners within max_acceleration"
 
 
 def joint_move(model: KinematicModel, start: Sequence[float], goal: Sequence[float],
@@ -268,12 +297,40 @@ def waypoints(model: KinematicModel, times: Sequence[float], cables: Sequence[Se
     too_fast = np.nonzero(needed > given * (1 + 1e-9))[0]
     if len(too_fast) and not stretch:
         i = int(too_fast[0])
-        raise MotionError(f"rows {i + 1} -> {i + 2}: {given[i]:.3f} s given, the slowest actuator needs "
+        raise MotionError(f"rows {i + 2} -> {i + 3}: {given[i]:.3f} s given, the slowest actuator needs "
                           f"{needed[i]:.3f} s at {speed_scale:.0%} speed; slow the file down or pass --stretch")
     durations = np.maximum(given, needed)
     times = np.concatenate([[0.0], np.cumsum(durations)])
     pace = "file times" + (f", {len(too_fast)} steps stretched to the speed limit" if len(too_fast) else "")
-    return Trajectory(knots, times, float(times[-1]), None, tips, pace=pace)
+    trajectory = Trajectory(knots, times, float(times[-1]), None, tips, pace=pace)
+    if stretch:
+        _stretch_corners(model, trajectory)
+    return trajectory
+
+
+def _stretch_corners(model: KinematicModel, trajectory: Trajectory) -> None:
+    """Slow the steps around corners where an actuator changes speed faster than its
+    max_acceleration allows (a reversal between two rows, a start from rest): a step slowed by a
+    factor f changes its velocity by 1/f. Later rows shift by the time added."""
+    from tdcr.motion.limits import speed_changes
+    slowed: set[int] = set()
+    for _ in range(60):
+        times, _, change, allowed, window = speed_changes(model, trajectory)
+        ratio = (change / allowed).max(axis=1)
+        worst = int(np.argmax(ratio))
+        if ratio[worst] <= 1.0:
+            break
+        knot_times = trajectory.knot_param
+        first = int(np.clip(np.searchsorted(knot_times, times[worst], side="right") - 1, 0, len(knot_times) - 2))
+        last = int(np.clip(np.searchsorted(knot_times, times[worst] + window, side="left"), first + 1,
+                           len(knot_times) - 1))
+        steps = np.diff(knot_times)
+        steps[first:last] *= min(float(ratio[worst]), 4.0) * 1.02
+        slowed.update(range(first, last))
+        trajectory.knot_param = np.concatenate([[0.0], np.cumsum(steps)])
+        trajectory.duration = float(trajectory.knot_param[-1])
+    if slowed:
+        trajectory.pace += f", {len(slowed)} steps slowed for max_acceleration"
 
 
 def concatenate(parts: Sequence[Trajectory]) -> Trajectory:
