@@ -110,10 +110,11 @@ def controller_parameters(robot: Robot, config: ControllerConfig | int) -> dict[
         straight_mm = sum(s.length for s in segments[:k + 1]) * 1e3
         for t in range(TENDONS_PER_CONTROLLER_SEGMENT):
             n = j * TENDONS_PER_CONTROLLER_SEGMENT + t + 1
-            # Firmware: cable = CABLE0 + sign * position, position 0 at the retracted end stop.
+            # Firmware: cable = CABLE0 + sign * position, position 0 at the retracted end stop;
+            # at position home_position the cable has its straight length (docs/robot.md).
             if config.cable_pull == "retract":
                 values[f"ACT{n}_REV"] = 0
-                values[f"ACT{n}_CABLE0"] = straight_mm - (stroke_mm - act.home_position * 1e3)
+                values[f"ACT{n}_CABLE0"] = straight_mm - act.home_position * 1e3
             else:
                 values[f"ACT{n}_REV"] = 1
                 values[f"ACT{n}_CABLE0"] = straight_mm + act.home_position * 1e3

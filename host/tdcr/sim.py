@@ -401,7 +401,10 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
         link = ["--can", f"127.0.0.1:{port}:{sim_bus.channel}"] if sim_bus else ["--port", str(port)]
         args = [str(binary), "--index", str(index), "--actuators", str(actuators),
                 *link, "--time-scale", repr(time_scale), "--seed", str(seed + index),
-                "--flash", str(flash), *(["--plant-log", str(truth)] if truth else []), *extra_args]
+                "--flash", str(flash), *(["--plant-log", str(truth)] if truth else []),
+                # The plant is the robot of the file: assembled straight, every actuator at home.
+                "--stroke", repr(robot.actuator.stroke * 1e3), "--start", repr(robot.actuator.home_position * 1e3),
+                *extra_args]
         with open(log, "wb") as log_file:
             proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True)

@@ -119,8 +119,9 @@ def test_calibration_is_host_only():
     assert limits.cable_min == nominal_limits.cable_min and limits.cable_max == nominal_limits.cable_max
     # Straight needs each actuator at home plus its tendon's offset (the slack to take up).
     home = cable_lengths(hidden, home_bends(hidden))
+    # Each tendon pulled its offset past home; with cable_pull "retract" pulling is retracting.
     np.testing.assert_allclose(limits.actuator_positions(home),
-                               np.array(hidden.calibration.tendon_offsets) + EXTENDED.actuator.home_position,
+                               EXTENDED.actuator.home_position - np.array(hidden.calibration.tendon_offsets),
                                atol=1e-15)
 
 

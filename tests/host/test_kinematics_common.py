@@ -214,7 +214,9 @@ def _same_arc(a: Arc, b: Arc, kappa_tol: float) -> None:
 @example(s=0.22, kappa=1 / 0.14, phi=-math.pi / 2, sections=7, radius=0.035, offset=0.0)
 def test_arc_cables_arc_round_trip(s, kappa, phi, sections, radius, offset):
     # The n-section map is one-to-one while each joint bends less than pi (robot files check it).
-    assume(sections == 0 or kappa * s < 0.999 * sections * math.pi)
+    # Within 1 % of a joint bent by pi the map is so ill-conditioned that rounding of the
+    # lengths alone moves s by more than 1e-12 (hypothesis found theta = 3.125 on one section).
+    assume(sections == 0 or kappa * s < 0.99 * sections * math.pi)
     angles = [a + offset for a in DEFAULT_ANGLES]
     arc = Arc(s, kappa, phi)
     back = arc_from_cables(cables_from_arc(arc, sections, radius, angles), sections, radius, angles)

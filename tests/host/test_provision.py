@@ -44,8 +44,10 @@ def test_prototype_parameters_are_the_firmware_defaults_plus_identity():
 
 @pytest.mark.parametrize("pull", ["retract", "extend"])
 @pytest.mark.parametrize("layout", ["per-segment", "one-board"])
-def test_firmware_cable_lengths_equal_the_host_kinematics(pull, layout):
+@pytest.mark.parametrize("home_mm", [75.0, 40.0])  # mid-stroke, and nearer the retracted stop
+def test_firmware_cable_lengths_equal_the_host_kinematics(pull, layout, home_mm):
     robot = load_robot("extended")
+    robot = dataclasses.replace(robot, actuator=dataclasses.replace(robot.actuator, home_position=home_mm / 1000))
     if layout == "one-board":
         configs = (ControllerConfig(0, (0, 1), cable_pull=pull),)
     else:
@@ -67,17 +69,16 @@ def test_firmware_cable_lengths_equal_the_host_kinematics(pull, layout):
                 assert ends == pytest.approx([limits.cable_min[cable], limits.cable_max[cable]], abs=1e-12)
                 # Retracted (position 0) is the shortest cable when retracting pulls.
                 assert (_firmware_cable(values, channel, 0.0) == pytest.approx(ends[0])) == (pull == "retract")
-                # Home: the straight pose, at the host's home_position along the stroke.
+                # Home: the straight pose, home_position from the retracted stop, for either pull.
                 home = _firmware_position(values, channel, values[f"ACT{channel}_HOME"] * 1e-3)
-                host_home = robot.actuator.home_position * 1e3
-                assert home == pytest.approx(host_home if pull == "extend" else stroke_mm - host_home)
+                assert home == pytest.approx(home_mm)
                 assert values[f"ACT{channel}_HOME"] * 1e-3 == pytest.approx(limits.straight[cable])
                 # Any pose: the host's lengths map to a firmware position that gives them back, in stroke.
                 for pose in bends:
                     length = cable_lengths(robot, pose)[cable]
                     x_host = limits.actuator_positions(cable_lengths(robot, pose))[cable] * 1e3
                     p = _firmware_position(values, channel, length)
-                    assert p == pytest.approx(x_host if pull == "extend" else stroke_mm - x_host)
+                    assert p == pytest.approx(x_host)  # one definition of position
                     assert _firmware_cable(values, channel, p) == pytest.approx(length, abs=1e-12)
 
 

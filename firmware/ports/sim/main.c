@@ -45,7 +45,10 @@ static void usage(FILE *out)
             "  --deadband F       static-friction deadband, fraction of full duty (default 0.08)\n"
             "  --plant-log FILE   write the plant's true output positions and duties as CSV\n"
             "                     (time_us on the controller's clock; ports/sim/plant_log.h)\n"
-            "  --plant-log-period US  one line per US of simulated time (default 1000)\n");
+            "  --plant-log-period US  one line per US of simulated time (default 1000)\n"
+            "  --stroke MM        the actuators' travel between their hard stops (default 150)\n"
+            "  --start MM         where every actuator starts, mm from its retracted stop (default 75:\n"
+            "                     tdcr sim passes the robot file's home_position, the straight pose)\n");
 }
 
 static bool parse_double(const char *text, const char *name, double min, double max, double *out)
@@ -81,6 +84,7 @@ int main(int argc, char **argv)
         {"backlash", required_argument, NULL, 'b'},  {"deadband", required_argument, NULL, 'd'},
         {"can", required_argument, NULL, 'C'},       {"help", no_argument, NULL, 'h'},
         {"plant-log", required_argument, NULL, 'L'}, {"plant-log-period", required_argument, NULL, 'P'},
+        {"stroke", required_argument, NULL, 'S'},    {"start", required_argument, NULL, 'H'},
         {NULL, 0, NULL, 0},
     };
     sim_options_t sim = {.controller_index = 0, .udp_port = 0, .time_scale = 1.0, .flash_path = NULL,
@@ -105,6 +109,8 @@ int main(int argc, char **argv)
         case 'd': ok = parse_double(optarg, "--deadband", 0, 0.9, &plant.deadband); break;
         case 'L': sim.plant_log = optarg; break;
         case 'P': ok = parse_double(optarg, "--plant-log-period", 100, 1000000, &log_period); break;
+        case 'S': ok = parse_double(optarg, "--stroke", 1, 1000, &plant.stroke_mm); break;
+        case 'H': ok = parse_double(optarg, "--start", 0, 1000, &plant.start_mm); break;
         case 'h': usage(stdout); return 0;
         default: usage(stderr); return 2;
         }
@@ -117,6 +123,11 @@ int main(int argc, char **argv)
                                                ? "--actuators must be 3 or 6"
                                                : "give one of --port and --can");
         usage(stderr);
+        return 2;
+    }
+    if (plant.start_mm > plant.stroke_mm) {
+        fprintf(stderr, "tdcr-sim: --start %g mm lies beyond the --stroke of %g mm\n", plant.start_mm,
+                plant.stroke_mm);
         return 2;
     }
     sim.controller_index = (unsigned)index;

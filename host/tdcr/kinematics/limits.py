@@ -2,8 +2,10 @@
 
 The feasible joint set is: per segment |(u, v)| <= max_curvature * s (the curvature disk) and
 length_min <= s <= length_max; per cable, an actuator position within 0..stroke. Actuator
-position x and cable path length l are tied by x = home_position + (l_straight - l): pulling
-(x up) shortens the cable, and at home the robot is straight at its nominal lengths. The set
+position x is the extension from the retracted end stop (as the firmware and the end-stop homing
+count it); at x = home_position the robot is straight at its nominal lengths. With cable_pull
+"retract" (retracting shortens the cable) l = l_straight + (x - home_position); with "extend"
+l = l_straight - (x - home_position) (docs/robot.md, "Actuator position"). The set
 contains the straight pose and, for continuous backbones, is convex (disks, cones and
 half-spaces); the n-section factor bends the cable constraints only slightly.
 """
@@ -44,10 +46,16 @@ class JointLimits:
         act = robot.actuator
         # Each cable's length at home_position: its straight path at the file's nominal lengths,
         # as the controllers count it (calibration or not: strokes are the actuators').
-        self.straight = [t.home_length for t in tendon_routing(robot)]
-        # x in [0, stroke]  <=>  l in [straight - (stroke - home), straight + home]
-        self.cable_min = [s - (act.stroke - act.home_position) for s in self.straight]
-        self.cable_max = [s + act.home_position for s in self.straight]
+        routing = tendon_routing(robot)
+        self.straight = [t.home_length for t in routing]
+        # dl/dx per cable: +1 when retracting shortens it ("retract"), -1 when extending does.
+        self.direction = [1.0 if robot.controller_of(t.segment).cable_pull == "retract" else -1.0
+                          for t in routing]
+        # x in [0, stroke] gives l between straight - sign * home and straight + sign * (stroke - home).
+        ends = [(s - d * act.home_position, s + d * (act.stroke - act.home_position))
+                for s, d in zip(self.straight, self.direction)]
+        self.cable_min = [min(a, b) for a, b in ends]
+        self.cable_max = [max(a, b) for a, b in ends]
         # Indices of q the solver may move: u, v always; s only for extensible segments.
         self.free = [
             i
@@ -58,8 +66,9 @@ class JointLimits:
     # --- conversions ------------------------------------------------------------------------
 
     def actuator_positions(self, lengths: Sequence[float]) -> list[float]:
+        """Each actuator's extension from its retracted end stop, m, for these cable lengths."""
         home = self.robot.actuator.home_position
-        return [home + straight - length for straight, length in zip(self.straight, lengths)]
+        return [home + d * (length - straight) for straight, d, length in zip(self.straight, self.direction, lengths)]
 
     # --- checks -----------------------------------------------------------------------------
 
