@@ -39,6 +39,9 @@ def test_list_get_set_by_name_and_segment(capsys, two_boards):
     assert second.saved_params is None  # set never saves, never reboots
     code, out, _ = _run(capsys, "param", "get", "PID_KP", "--controller", "1", *conn)
     assert out.split() == ["PID_KP", "0.75"]
+    # NAME=VALUE, as most tools write it, also works, mixed with pairs.
+    code, out, _ = _run(capsys, "param", "set", "PID_KP=0.5", "WDG_TIMEOUT_MS", "250", "--segment", "1", *conn)
+    assert code == 0 and "PID_KP           0.5" in out and second.value("WDG_TIMEOUT_MS") == 250
 
 
 def test_refusals_and_ambiguity_are_one_line_errors(capsys, two_boards):

@@ -234,3 +234,11 @@ def _jog_session(fake, monkeypatch, capsys):
     # It really moved: the last setpoints bend the segment toward +x.
     final = fake.setpoints[-1][2]
     assert final[1] > final[0]  # the tendon at 90 deg is not the one shortened for +x
+
+
+def test_home_by_current_pose_needs_the_users_word_off_the_sim(fake, capsys):
+    # Declaring an unknown pose home mis-homes any robot that is not straight at home_position.
+    assert tdcr(fake, "home", "--method", "current") == 2
+    assert "--yes" in capsys.readouterr().err and fake.state != ARMED
+    assert tdcr(fake, "home", "--method", "current", "--yes") == 0
+    assert "homed" in capsys.readouterr().out

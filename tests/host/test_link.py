@@ -249,3 +249,13 @@ def test_stop_all_estops_every_controller_even_if_one_refuses(fakes, link_to):
 def test_a_bad_connection_string_is_named_with_the_forms_that_work(connection, words):
     with pytest.raises(LinkError, match=re.escape(words)):
         RobotLink.connect([connection], timeout=0.5)
+
+
+def test_a_refused_tcp_connection_is_one_error_and_nothing_on_stdout(capsys):
+    import socket
+    with socket.socket() as probe:  # a port nobody listens on: bound, never listening
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+        with pytest.raises(LinkError, match="connection refused"):
+            RobotLink.connect([f"tcp:127.0.0.1:{port}"], timeout=0.5)
+    assert "sleeping" not in capsys.readouterr().out  # pymavlink's retry chatter

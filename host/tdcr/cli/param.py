@@ -31,7 +31,8 @@ def register(subparsers) -> None:
     get = action("get", "the value of some parameters", run_get)
     get.add_argument("names", nargs="+", metavar="NAME")
     set_ = action("set", "set parameters (in RAM: `tdcr param save` keeps them)", run_set)
-    set_.add_argument("pairs", nargs="+", metavar="NAME VALUE")
+    set_.add_argument("pairs", nargs="+", metavar="NAME VALUE",
+                      help="pairs NAME VALUE or NAME=VALUE")
     save = action("save", "store the parameters in the controller's flash (never reboots) and back "
                   "them up to a file", run_save)
     save.add_argument("--file", help="backup file (default: segment<N>.params in the current folder)")
@@ -92,9 +93,10 @@ def run_get(args: argparse.Namespace) -> int:
 
 
 def run_set(args: argparse.Namespace) -> int:
-    if len(args.pairs) % 2:
-        raise UsageError("param set takes NAME VALUE pairs")
-    pairs = [(args.pairs[i], _number(args.pairs[i + 1])) for i in range(0, len(args.pairs), 2)]
+    words = [part for word in args.pairs for part in (word.split("=", 1) if "=" in word else [word])]
+    if len(words) % 2 or not all(words):
+        raise UsageError("param set takes NAME VALUE pairs (or NAME=VALUE)")
+    pairs = [(words[i], _number(words[i + 1])) for i in range(0, len(words), 2)]
     check_documented(pairs)
     found, controller = _target(args)
     with found:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import queue
 import threading
 import time
@@ -116,9 +118,12 @@ class Channel:
                 self._conn = _open_can(connection, source_system, source_component)
             elif connection.startswith(_SOCKET_PREFIXES):
                 _check_socket(connection)
-                self._conn = mavutil.mavlink_connection(
-                    connection, source_system=source_system, source_component=source_component,
-                    dialect="tdcr", autoreconnect=False)
+                # pymavlink prints "Connection refused sleeping" on stdout while it retries a
+                # tcp: connection; the LinkError below says it once, with the connection.
+                with contextlib.redirect_stdout(io.StringIO()):
+                    self._conn = mavutil.mavlink_connection(
+                        connection, source_system=source_system, source_component=source_component,
+                        dialect="tdcr", autoreconnect=False)
             else:
                 port, baud = _split_serial(connection)
                 self._conn = mavutil.mavlink_connection(
@@ -126,6 +131,9 @@ class Channel:
                     source_component=source_component, dialect="tdcr")
         except LinkError:
             raise
+        except ConnectionRefusedError:
+            raise LinkError(f"cannot open {connection}: connection refused (nothing listens there; "
+                            f"is the controller or its bridge running?)") from None
         except Exception as exc:  # pymavlink raises OSError, SerialException, socket errors...
             raise LinkError(f"cannot open {connection}: {exc}") from None
         # Frames are MAVLink 2 from the first byte; stop mavutil from re-selecting a dialect.

@@ -35,6 +35,16 @@ def encoding_from_capabilities(capabilities: int, default: str = ENCODE_C_CAST) 
     return default
 
 
+_TYPE_NAMES = {1: "UINT8", 2: "INT8", 3: "UINT16", 4: "INT16", 5: "UINT32", 6: "INT32", 7: "UINT64",
+               8: "INT64", 9: "REAL32", 10: "REAL64"}
+
+
+def type_name(param_type: int) -> str:
+    """A MAV_PARAM_TYPE as people say it: 'an integer (INT32)'."""
+    name = _TYPE_NAMES.get(param_type, f"type {param_type}")
+    return f"a floating-point number ({name})" if param_type in (9, 10) else f"an integer ({name})"
+
+
 def encode_value(value: float | int, param_type: int, encoding: str) -> float:
     """The float to put in PARAM_SET.param_value for a value of this MAV_PARAM_TYPE."""
     fmt = _INT_FORMATS.get(param_type)
@@ -43,12 +53,12 @@ def encode_value(value: float | int, param_type: int, encoding: str) -> float:
             raise ParamError(f"parameter type {param_type} (64-bit integer) does not fit PARAM_SET")
         return float(value)
     if isinstance(value, float) and not value.is_integer():
-        raise ParamError(f"{value} is not an integer, but the parameter is of integer type {param_type}")
+        raise ParamError(f"{value} is not an integer: the parameter is {type_name(param_type)}")
     number = int(value)
     try:
         raw = struct.pack(fmt, number)
     except struct.error:
-        raise ParamError(f"{number} is out of range for parameter type {param_type}") from None
+        raise ParamError(f"{number} is out of range for {type_name(param_type)}") from None
     if encoding == ENCODE_C_CAST:
         return float(number)
     return struct.unpack("<f", raw.ljust(4, b"\0"))[0]
