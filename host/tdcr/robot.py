@@ -397,7 +397,7 @@ class _Reader:
         return Actuator(**values)
 
     def segment(self, data: Any, number: int) -> Segment:
-        where = f"[[segments]] {number}, "
+        where = f"segment {number} ([[segments]] table), "
         if not isinstance(data, dict):
             raise self.fail("", "segments", "an array of tables [[segments]]", data)
         values = self.table(data, _SEGMENT_KEYS, where)
@@ -445,7 +445,7 @@ class _Reader:
         )
 
     def controller(self, data: Any, number: int, segments: tuple[Segment, ...]) -> ControllerConfig:
-        where = f"[[controllers]] {number + 1}, "
+        where = f"controller {number} ([[controllers]] table), "
         if not isinstance(data, dict):
             raise self.fail("", "controllers", "an array of tables [[controllers]]", data)
         values = self.table(data, _CONTROLLER_KEYS, where)
@@ -484,7 +484,7 @@ class _Reader:
                 if k in owner:
                     raise self.fail(f"[[controllers]] {config.index + 1}, ", "segments",
                                     f"segments no other controller drives (segment {k} is "
-                                    f"already driven by [[controllers]] {owner[k] + 1})", list(config.segments))
+                                    f"already driven by controller {owner[k]} of [[controllers]])", list(config.segments))
                 owner[k] = config.index
         missing = [k for k in range(len(segments)) if k not in owner]
         if missing:
@@ -506,7 +506,7 @@ class _Reader:
                             f"{len(tables) if isinstance(tables, list) else tables}")
         calibrated, offsets, stretch, stiffness = [], [], [], []
         for k, (table, seg) in enumerate(zip(tables, segments)):
-            where = f"[[calibration.segments]] {k + 1}, "
+            where = f"segment {k} ([[calibration.segments]] table), "
             if not isinstance(table, dict):
                 raise self.fail("[calibration] ", "segments", "an array of tables [[calibration.segments]]", table)
             cal = self.table(table, _CALIBRATED_SEGMENT_KEYS, where)
@@ -514,7 +514,7 @@ class _Reader:
                 # The tendon mechanics holds each segment at its length; an extensible one's
                 # length is a joint, which it does not model.
                 raise self.fail("[calibration] ", "segments", "inextensible segments only (calibrating "
-                                f"extensible segments is not supported; [[segments]] {k + 1} is extensible)",
+                                f"extensible segments is not supported; segment {k} is extensible)",
                                 "a calibration of an extensible segment")
             length = cal.get("length", seg.length)
             radius = cal.get("tendon_radius", seg.tendon_radius)
@@ -527,7 +527,7 @@ class _Reader:
             angles = cal.get("tendon_angles_deg", seg.tendon_angles)
             for key, count in (("tendon_angles_deg", len(angles)), ("tendon_offsets", len(cal.get("tendon_offsets", angles)))):
                 if count != seg.tendon_count:
-                    raise self.fail(where, key, f"{seg.tendon_count} values, one per tendon of [[segments]] {k + 1}",
+                    raise self.fail(where, key, f"{seg.tendon_count} values, one per tendon of segment {k}",
                                     table[key])
             own_offsets = cal.get("tendon_offsets", (0.0,) * seg.tendon_count)
             if any(abs(o) >= actuator.stroke for o in own_offsets):
@@ -558,7 +558,7 @@ class _Reader:
         segments = data["segments"]
         if not isinstance(segments, list) or not segments:
             raise self.fail("", "segments", _TOP_KEYS["segments"][1], segments)
-        parsed = tuple(self.segment(seg, i + 1) for i, seg in enumerate(segments))
+        parsed = tuple(self.segment(seg, i) for i, seg in enumerate(segments))
         diameter = None
         if "tendon_diameter" in data:
             diameter = data["tendon_diameter"]

@@ -70,7 +70,7 @@ def test_add_with_options_and_a_connection_writes_out_the_controllers(capsys, mi
 def test_add_validates_before_writing(capsys, mine):
     before = mine.read_text()
     code, _, err = _run(capsys, "chain", "add", "--robot", str(mine), "--tendon-radius", "0.5")
-    assert code == 2 and "[[segments]] 2, key 'tendon_radius': expected a radius below" in err
+    assert code == 2 and "segment 1 ([[segments]] table), key 'tendon_radius': expected a radius below" in err
     assert mine.read_text() == before
     code, _, err = _run(capsys, "chain", "add", "--robot", str(mine), "--angles", "a,b")
     assert code == 2 and "--angles 'a,b'" in err

@@ -112,12 +112,12 @@ def bends_from_arc_options(robot: Robot, arcs: list[str]) -> list[Bend]:
     for k, (text, seg) in enumerate(zip(arcs, robot.segments)):
         s, kappa, phi = parse_numbers(text, "--arc", 3)
         if s <= 0:
-            raise UsageError(f"--arc {text!r}: segment {k + 1} needs s > 0 m")
+            raise UsageError(f"--arc {text!r}: segment {k} needs s > 0 m")
         if kappa < 0:
             raise UsageError(f"--arc {text!r}: kappa must be >= 0 (bend the other way with phi + pi)")
         if not seg.extensible and abs(s - seg.length) > _LENGTH_MATCH * seg.length:
             raise UsageError(
-                f"--arc {text!r}: segment {k + 1} is inextensible with s = {seg.length:g} m"
+                f"--arc {text!r}: segment {k} is inextensible with s = {seg.length:g} m"
             )
         bends.append(arc_to_bend(Arc(s, kappa, phi)))
     return bends

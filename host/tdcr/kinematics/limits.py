@@ -80,14 +80,14 @@ class JointLimits:
             if not seg.length_min <= s <= seg.length_max:
                 found.append(Violation(
                     "length", k,
-                    f"segment {k + 1}: s = {s:.6g} m outside [{seg.length_min:.6g}, {seg.length_max:.6g}] m",
+                    f"segment {k}: s = {s:.6g} m outside [{seg.length_min:.6g}, {seg.length_max:.6g}] m",
                 ))
             kappa = math.hypot(u, v) / s if s > 0 else math.inf
             # A kappa given as 1/0.14 comes back from (u, v) a few ulps larger: not a violation.
             if kappa > seg.max_curvature * (1.0 + _REPORT_SLACK):
                 found.append(Violation(
                     "curvature", k,
-                    f"segment {k + 1}: curvature {kappa:.6g} 1/m above max_curvature {seg.max_curvature:.6g}",
+                    f"segment {k}: curvature {kappa:.6g} 1/m above max_curvature {seg.max_curvature:.6g}",
                 ))
         if lengths is None:
             lengths = self.model.cables(q)
@@ -96,7 +96,7 @@ class JointLimits:
             if not 0.0 <= x <= stroke:
                 found.append(Violation(
                     "stroke", j,
-                    f"actuator {j + 1}: position {x:.6g} m outside its stroke [0, {stroke:.6g}] m",
+                    f"actuator {j}: position {x:.6g} m outside its stroke [0, {stroke:.6g}] m",
                 ))
         return found
 
