@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "tdcr.cli.scan",
     "tdcr.cli.chain",
     "tdcr.cli.param",
+    "tdcr.cli.ui",
 ]
 
 
