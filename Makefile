@@ -20,7 +20,7 @@ PIO_PREP := $(VPY) tools/pio_offline.py
 endif
 PIO := $(PIO_ENV) $(VENV)/bin/pio
 
-.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz firmware-size qemu-test bench fuzz protocol docs sim clean
+.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz firmware-size qemu-test bench fuzz protocol docs sim ui-deps clean
 
 all: test
 
@@ -45,6 +45,18 @@ protocol: $(STAMP)
 # docs/protocol.md's reference part is generated from the XML (a host test checks it is current).
 docs: $(STAMP)
 	$(VPY) protocol/make_docs.py
+
+# three.js for `tdcr ui`, from the npm registry at the version package-lock.json pins, served
+# by the dashboard itself (labs are often offline: the page never loads anything from a CDN).
+UI_WEB   := host/tdcr/ui/web
+UI_STAMP := $(UI_WEB)/node_modules/.installed
+
+$(UI_STAMP): $(UI_WEB)/package.json $(UI_WEB)/package-lock.json
+	@$(PYTHON) tools/check_deps.py --require ui
+	npm ci --prefix $(UI_WEB) --no-audit --no-fund
+	@touch $@
+
+ui-deps: $(UI_STAMP)
 
 # The seed's experiment on SITL (1-segment prototype, then the 2-segment design): see tools/demo.py.
 demo: $(STAMP) sim
@@ -84,7 +96,9 @@ sim: $(STAMP) protocol
 	$(PIO_PREP)
 	$(PIO) run -s -e sim
 
-test-system: $(STAMP) sim
+# Includes the dashboard's tests in headless chromium (Debian's chromium and chromium-driver).
+test-system: $(STAMP) sim ui-deps
+	@$(PYTHON) tools/check_deps.py --require browser
 	$(VPY) -m pytest -q tests/system
 
 # libFuzzer on the firmware's MAVLink parser and dispatcher; `make test` runs a short bounded pass.
@@ -97,8 +111,9 @@ test-fuzz: $(STAMP) protocol
 	@$(PYTHON) tools/check_deps.py --require fuzz
 	tests/fuzz/run.sh 20
 
-bench: $(STAMP) protocol
+bench: $(STAMP) protocol sim ui-deps
 	@$(PYTHON) tools/check_deps.py --require bench
+	@$(PYTHON) tools/check_deps.py --require browser
 	$(VPY) bench/run.py
 
 clean:

@@ -26,6 +26,14 @@ PACKAGES: dict[str, tuple[str, str]] = {
     "libclang-rt-14-dev": ("", "libFuzzer and sanitizer runtimes"),
     "valgrind": ("valgrind", "control-tick instruction counts in make bench"),
     "socat": ("socat", "pty links in system tests"),
+    "chromium": ("chromium", "the dashboard's browser tests and benchmark (headless)"),
+    "chromium-driver": ("chromedriver", "selenium's driver for that chromium"),
+}
+
+# Programs that are no Debian package of ours: npm comes with Node.js (a machine's nodejs
+# package may bundle it, and Debian's separate npm package then conflicts with it).
+PROGRAMS: dict[str, str] = {
+    "npm": "Node.js with npm, to install three.js for `tdcr ui` (Debian: apt-get install -y nodejs npm)",
 }
 
 # which packages each use needs
@@ -35,7 +43,10 @@ USES = {
     "qemu": ["qemu-system-arm"],
     "fuzz": ["clang", "libclang-rt-14-dev"],
     "bench": ["valgrind"],
+    "browser": ["chromium", "chromium-driver"],
+    "ui": [],
 }
+USES_PROGRAMS = {"ui": ["npm"]}
 
 
 def missing(names: list[str]) -> list[str]:
@@ -65,7 +76,10 @@ def main() -> int:
         print(f"missing system packages for {args.require}: {', '.join(absent)}\n"
               f"  run as root: {apt_line(USES[args.require])}", file=sys.stderr)
         return 1
-    return 0
+    programs = [p for p in USES_PROGRAMS.get(args.require, []) if shutil.which(p) is None]
+    for program in programs:
+        print(f"missing {program} for {args.require}: {PROGRAMS[program]}", file=sys.stderr)
+    return 1 if programs else 0
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ STATIC = HERE / "static"
 THREE = HERE / "web" / "node_modules" / "three"
 TOKEN_COOKIE = "tdcr_token"
 MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 60.0
+WS_HEARTBEAT_S = 30.0
 IDLE_FRAME_S = 0.5  # a frame at least this often, so the page sees a silent robot go silent
 # Commands only the driving browser may send; the rest (reading) anyone may.
 READ_ONLY = {"params_list", "recording"}
@@ -147,7 +148,7 @@ class Dashboard:
                 raise web.HTTPForbidden(text="a token is needed: open the address `tdcr ui` printed "
                                              "(it ends in ?token=...)")
         response = await handler(request)
-        if self.token is not None and request.query.get("token") and isinstance(response, web.Response):
+        if self.token is not None and request.query.get("token") and isinstance(response, web.StreamResponse):
             response.set_cookie(TOKEN_COOKIE, self.token, httponly=True, samesite="Strict")
         if request.path.startswith(("/static", "/api")) or request.path == "/":
             response.headers["Cache-Control"] = "no-cache"
@@ -241,7 +242,10 @@ class Dashboard:
         origin = request.headers.get("Origin")
         if origin is not None and origin not in (f"http://{request.host}", f"https://{request.host}"):
             raise web.HTTPForbidden(text=f"WebSocket from another site ({origin}) refused")
-        ws = web.WebSocketResponse(heartbeat=5.0, max_msg_size=64 * 1024)
+        # The ping only finds pages whose connection died without closing (a network cut: a closed
+        # tab closes its socket at once). A loaded machine can delay a pong by seconds, and a
+        # driver's page taken for dead is disarmed: so a long one.
+        ws = web.WebSocketResponse(heartbeat=WS_HEARTBEAT_S, max_msg_size=64 * 1024)
         await ws.prepare(request)
         number = next(self._numbers)
         client = Client(ws, number, f"browser {number} ({request.remote}, "
@@ -279,7 +283,13 @@ class Dashboard:
         session = self.backend.session
         if session is not None and session.active:
             self.backend.say(f"{why}: disarming")
-            await self._loop.run_in_executor(self._commands, self.backend.disarm)
+            # Shielded: aiohttp may cancel the handler of a page that went away, and the disarm
+            # must happen all the same.
+            done = self._loop.run_in_executor(self._commands, self.backend.disarm)
+            try:
+                await asyncio.shield(done)
+            except Exception as exc:  # reported, never raised into the connection's teardown
+                self.backend.say(f"disarming failed: {exc}")
 
     async def _handle(self, client: Client, message: dict) -> None:
         """One message from a page. E-stops and commands run as tasks of their own, so that this

@@ -15,6 +15,7 @@ const MM = 1000;
 const state = {
   description: null, frame: null, you: null, driving: false, driver: null,
   ws: null, nextId: 1, pending: new Map(), mode: "translate",
+  wantControl: false, // this page took control: it asks again after a reconnect (if still free)
 };
 // Measurements for tests and the benchmark (host-to-page latency, in ms of the shared wall clock).
 const stats = { frames: 0, arrival: [], rendered: [], renders: 0, estops: [] };
@@ -128,11 +129,13 @@ function onHello(message) {
     option.textContent = c.name;
     return option;
   }));
+  if (state.wantControl) send({ type: "take" });
   const home = message.description.home_tip;
   ["x", "y", "z"].forEach((axis, i) => { $(`move-${axis}`).value = mm(home[i]); });
 }
 
 function onControl(message) {
+  if (message.driver && !message.driving) state.wantControl = false; // another page took it
   state.driving = message.driving;
   state.driver = message.driver;
   updateControl(message.watchers);
@@ -512,8 +515,8 @@ function wire() {
     const axis = { d: "+x", a: "-x", w: "+y", s: "-y", r: "+z", f: "-z" }[event.key];
     if (axis && state.mode === "translate" && state.frame && state.frame.session.active) run("jog", { axis });
   });
-  $("take-control").addEventListener("click", () => send({ type: "take" }));
-  $("release-control").addEventListener("click", () => send({ type: "release" }));
+  $("take-control").addEventListener("click", () => { state.wantControl = true; send({ type: "take" }); });
+  $("release-control").addEventListener("click", () => { state.wantControl = false; send({ type: "release" }); });
   for (const button of document.querySelectorAll("[data-op]")) {
     button.addEventListener("click", () => run(button.dataset.op, button.dataset.method ? { method: button.dataset.method } : {}));
   }
