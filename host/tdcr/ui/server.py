@@ -27,6 +27,7 @@ import pathlib
 import re
 import secrets
 import signal
+import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -487,6 +488,11 @@ def serve(robot: str | None = None, connect: list[str] | None = None, timeout: f
     """Connect to the robot, serve the dashboard until SIGINT/SIGTERM, then disarm and close."""
     if not is_loopback(host) and token is not None and len(token) < 12:
         raise UsageError("--token must be at least 12 characters")
+    # This process runs CPU-bound Python (the jog's IK planner, the page's shapes and JSON) beside
+    # the link's receive threads. A thread that waits for I/O then waits up to one switch interval
+    # for the GIL per message; at the default 5 ms a busy planner delayed the receipt of telemetry
+    # until the streamer took a controller for lost (nothing for 0.5 s). 1 ms hands it over sooner.
+    sys.setswitchinterval(0.001)
     backend = RobotBackend.open(robot, connect, timeout=timeout, record_dir=record_dir,
                                 telemetry_hz=telemetry_hz)
     try:

@@ -18,7 +18,7 @@ const state = {
   wantControl: false, // this page took control: it asks again after a reconnect (if still free)
 };
 // Measurements for tests and the benchmark (host-to-page latency, in ms of the shared wall clock).
-const stats = { frames: 0, arrival: [], rendered: [], renders: 0, estops: [] };
+const stats = { frames: 0, arrival: [], rendered: [], server: [], renders: 0, estops: [], draw: [] };
 window.tdcr = { state, stats };
 
 const wallNow = () => performance.timeOrigin + performance.now();
@@ -173,9 +173,11 @@ function onTelemetry(frame) {
   state.frame = frame;
   stats.frames += 1;
   keep(stats.arrival, wallNow() - frame.t * 1000);
+  keep(stats.server, (frame.sent - frame.t) * 1000); // of that, in the server before sending
   if (!previous || previous.t !== frame.t) frame.fresh = true;
+  // Drawn and shown once per display frame, the newest only: a busy page skips frames instead
+  // of queueing them (and falling behind the robot).
   view.show(frame);
-  updatePanels(frame);
 }
 
 function updatePanels(frame) {
@@ -190,9 +192,10 @@ function updatePanels(frame) {
     const row = tbody.rows[i];
     setText(row.cells[0], c.name);
     const silent = c.silent_s > 1.5 ? ` (silent ${c.silent_s.toFixed(1)} s)` : "";
-    row.cells[1].innerHTML = `<span class="badge state-${c.state}">${c.state}</span>${silent}`;
+    const badge = `<span class="badge state-${c.state}">${c.state}</span>${silent}`;
+    if (row.cells[1].dataset.html !== badge) { row.cells[1].innerHTML = badge; row.cells[1].dataset.html = badge; }
     const chips = c.faults.map((f) => `<span class="chip${f === "NOT_HOMED" ? " condition" : ""}">${f}</span>`).join("");
-    if (row.cells[2].innerHTML !== chips) row.cells[2].innerHTML = chips || "none";
+    if (row.cells[2].dataset.html !== chips) { row.cells[2].innerHTML = chips || "none"; row.cells[2].dataset.html = chips; }
     const loss = c.loss;
     setText(row.cells[3], `${loss.received} / ${loss.lost}` +
       (loss.transport_loss_rate != null ? ` (${(loss.transport_loss_rate * 100).toFixed(2)} %)` : ""));
@@ -285,7 +288,9 @@ class RobotView {
       this.renderer = null;
       return;
     }
-    this.renderer.setPixelRatio(this.software ? 1 : Math.min(window.devicePixelRatio, 2));
+    // A CPU rasterizer draws a quarter of the pixels (half the resolution): every frame of a
+    // moving robot costs it the whole canvas, and the page must keep up with 20 frames a second.
+    this.renderer.setPixelRatio(this.software ? 0.5 : Math.min(window.devicePixelRatio, 2));
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0xe9edf2);
     this.camera = new THREE.PerspectiveCamera(40, 1, 0.005, 20);
@@ -312,20 +317,20 @@ class RobotView {
     this.description = description;
     const radius = Math.max(...description.segments.map((s) => s.tendon_radius)) * 1.2;
     const plate = new THREE.Mesh(new THREE.CylinderGeometry(radius * 1.3, radius * 1.3, 0.006, 40),
-      new THREE.MeshStandardMaterial({ color: 0x59636f, roughness: 0.8 }));
+      new THREE.MeshLambertMaterial({ color: 0x59636f }));
     plate.rotation.x = Math.PI / 2;
     plate.position.z = -0.003;
     this.robot.add(plate);
     this.backbones = description.segments.map((_, k) => {
       const mesh = new THREE.Mesh(new THREE.BufferGeometry(),
-        new THREE.MeshStandardMaterial({ color: SEGMENT_COLORS[k % SEGMENT_COLORS.length], roughness: 0.5 }));
+        new THREE.MeshLambertMaterial({ color: SEGMENT_COLORS[k % SEGMENT_COLORS.length] }));
       this.robot.add(mesh);
       return mesh;
     });
     this.disks = description.segments.map((segment, k) => {
       const count = (segment.sections || 8) + 1;
       const geometry = new THREE.CylinderGeometry(segment.tendon_radius * 1.2, segment.tendon_radius * 1.2, 0.004, 32);
-      const material = new THREE.MeshStandardMaterial({ color: 0xd7dce2, roughness: 0.6, transparent: true, opacity: 0.85 });
+      const material = new THREE.MeshLambertMaterial({ color: 0xd7dce2, transparent: true, opacity: 0.85 });
       const mesh = new THREE.InstancedMesh(geometry, material, count + 1);
       mesh.count = 0;
       mesh.frustumCulled = false; // its bounds would be those of the first (empty) frame
@@ -341,7 +346,7 @@ class RobotView {
     this.ghost = new THREE.Line(new THREE.BufferGeometry(),
       new THREE.LineBasicMaterial({ color: 0x8e44ad, transparent: true, opacity: 0.8 }));
     this.robot.add(this.ghost);
-    this.tip = new THREE.Mesh(new THREE.SphereGeometry(0.006, 20, 12), new THREE.MeshStandardMaterial({ color: 0x222831 }));
+    this.tip = new THREE.Mesh(new THREE.SphereGeometry(0.006, 20, 12), new THREE.MeshLambertMaterial({ color: 0x222831 }));
     this.target = new THREE.Mesh(new THREE.SphereGeometry(0.008, 16, 10),
       new THREE.MeshBasicMaterial({ color: 0x8e44ad, wireframe: true }));
     this.robot.add(this.tip, this.target);
@@ -383,12 +388,15 @@ class RobotView {
 
   show(frame) {
     this.pending = frame;
-    this.request();
+    this.schedule();
   }
 
-  request() {
-    if (this.dirty && this.scheduled) return;
+  request() { // the scene changed (camera, toggles): draw it again
     this.dirty = true;
+    this.schedule();
+  }
+
+  schedule() {
     if (!this.scheduled) {
       this.scheduled = true;
       requestAnimationFrame(() => this.draw());
@@ -405,9 +413,11 @@ class RobotView {
   }
 
   draw() {
+    const began = performance.now();
     this.scheduled = false;
     const frame = this.pending;
     this.pending = null;
+    if (frame) updatePanels(frame);
     if (frame && this.robot) this.update(frame);
     if (this.renderer && this.dirty) {
       this.renderer.render(this.scene, this.camera);
@@ -415,14 +425,17 @@ class RobotView {
     }
     this.dirty = false;
     if (frame && frame.fresh) keep(stats.rendered, wallNow() - frame.t * 1000);
+    keep(stats.draw, performance.now() - began);
   }
 
   update(frame) {
+    // Only what changed is rebuilt, and the scene is drawn again only then: a still robot
+    // costs the page (and a CPU rasterizer) nothing.
     const shape = frame.shape;
-    if (shape && shape.segments && shape.key === this.shapeKey) {
-      // the same cables as the frame before: nothing to rebuild
-    } else if (shape && shape.segments) {
+    let changed = false;
+    if (shape && shape.segments && shape.key !== this.shapeKey) {
       this.shapeKey = shape.key;
+      changed = true;
       shape.segments.forEach((segment, k) => {
         const points = segment.backbone.map((p) => new THREE.Vector3(...p));
         const curve = new THREE.CatmullRomCurve3(points);
@@ -443,21 +456,30 @@ class RobotView {
       });
       (shape.tendons || []).forEach((points, i) => setLine(this.tendons[i], points));
       this.tip.position.set(...shape.tip);
-      this.tip.visible = true;
-    } else if (this.tip) {
-      this.tip.visible = false;
     }
-    this.hasGhost = Boolean(frame.ghost && frame.ghost.segments);
-    if (this.hasGhost) {
-      const points = frame.ghost.segments.flatMap((s, k) => (k === 0 ? s.backbone : s.backbone.slice(1)));
-      setLine(this.ghost, points);
+    const hasShape = Boolean(shape && shape.segments);
+    if (this.tip.visible !== hasShape) { this.tip.visible = hasShape; changed = true; }
+    const ghost = frame.ghost && frame.ghost.segments ? frame.ghost : null;
+    if (ghost && ghost.key !== this.ghostKey) {
+      this.ghostKey = ghost.key;
+      setLine(this.ghost, ghost.segments.flatMap((s, k) => (k === 0 ? s.backbone : s.backbone.slice(1))));
+      changed = true;
     }
+    const target = frame.target_tip ? frame.target_tip.join(",") : "";
+    if (target !== this.targetKey) {
+      this.targetKey = target;
+      if (frame.target_tip) this.target.position.set(...frame.target_tip);
+      changed = true;
+    }
+    this.hasGhost = Boolean(ghost);
     this.hasTarget = Boolean(frame.target_tip);
-    if (this.hasTarget) this.target.position.set(...frame.target_tip);
-    const ghost = $("show-ghost").checked;
-    this.ghost.visible = ghost && this.hasGhost;
-    this.target.visible = ghost && this.hasTarget;
-    this.dirty = true;
+    const show = $("show-ghost").checked;
+    if (this.ghost.visible !== (show && this.hasGhost) || this.target.visible !== (show && this.hasTarget)) {
+      this.ghost.visible = show && this.hasGhost;
+      this.target.visible = show && this.hasTarget;
+      changed = true;
+    }
+    if (changed) this.dirty = true;
   }
 }
 
