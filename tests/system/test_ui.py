@@ -57,7 +57,12 @@ def dashboard(start_sim, tmp_path):
 
 
 def page(browser, server):
+    """The dashboard in the browser; console entries of earlier pages (an old page retrying its
+    socket after its server stopped) are left behind."""
     from selenium.webdriver.common.by import By
+    browser.driver.get("about:blank")
+    browser.logs()
+    browser.console.clear()
     browser.driver.get(server.url)
     wait_for(lambda: browser.driver.execute_script("return window.tdcr && tdcr.stats.frames > 3"), 20.0,
              "telemetry frames on the page")

@@ -176,8 +176,10 @@ class Dashboard:
             pool.shutdown(wait=False)
 
     async def _close_clients(self, app) -> None:
-        for client in list(self.clients):
-            await client.ws.close()
+        """Close every page's socket at once; a page too busy to answer is not waited for."""
+        closing = [asyncio.create_task(client.ws.close()) for client in list(self.clients)]
+        if closing:
+            await asyncio.wait(closing, timeout=2.0)
 
     def _on_telemetry(self) -> None:
         """A cable state arrived (a link receive thread): wake the broadcaster once."""
@@ -446,7 +448,7 @@ class Dashboard:
 
 
 async def _serve(dashboard: Dashboard, port: int, open_browser: bool, ready=None) -> None:
-    runner = web.AppRunner(dashboard.app, access_log=None, handle_signals=False)
+    runner = web.AppRunner(dashboard.app, access_log=None, handle_signals=False, shutdown_timeout=3.0)
     await runner.setup()
     site = web.TCPSite(runner, dashboard.host, port)
     try:
@@ -474,6 +476,7 @@ async def _serve(dashboard: Dashboard, port: int, open_browser: bool, ready=None
             loop.add_signal_handler(sig, stop.set)
     try:
         await stop.wait()
+        print("tdcr ui: stopping", flush=True)
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
