@@ -17,7 +17,7 @@ import urllib.request
 import numpy as np
 import pytest
 
-from tdcr import protocol, sim
+from tdcr import protocol
 from tdcr import robot as robot_description
 from tdcr.kinematics import Arc
 from tdcr.motion import KinematicModel

@@ -31,7 +31,7 @@ import numpy as np
 
 from tdcr import protocol
 from tdcr.cli import robot as robot_cli
-from tdcr.errors import LinkError, MotionError, MotionInterrupted, ParamError, TdcrError, UsageError
+from tdcr.errors import LinkError, MotionError, MotionInterrupted, TdcrError, UsageError
 from tdcr.kinematics import Bend, batch_forward, bends_from_cables, cable_lengths, tendon_routing
 from tdcr.link import RobotLink, state_name
 from tdcr.motion import KinematicModel, Streamer, joint_move
