@@ -22,6 +22,7 @@ import math
 import pathlib
 import queue
 import statistics
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -51,6 +52,7 @@ AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 # The terminal jog's key for each translate axis: the page presses the same keys.
 AXIS_KEYS = {("+" if sum(vec) > 0 else "-") + "xyz"[[abs(c) for c in vec].index(1)]: key
              for key, vec in jog_module.KEYS.items()}
+SESSION_SWITCH_INTERVAL_S = 0.001
 CONTINUOUS_DISKS = 8  # disks drawn on a continuous-model segment (sections = 0)
 LOG_KEPT = 300
 
@@ -198,6 +200,13 @@ class JogSession:  # RE-POINT: a session of the new jog (JogCommand shared with 
 
     def _run(self) -> None:
         link = self.backend.link
+        # The planner's IK is CPU-bound Python beside the link's receive threads, which wait up
+        # to one GIL switch interval per message: at the default 5 ms a busy planner delayed the
+        # receipt of telemetry until the streamer took a controller for lost (nothing for
+        # 0.5 s). 1 ms hands the GIL over sooner, for as long as the robot is armed (it costs
+        # CPU: more hand-overs).
+        switch = sys.getswitchinterval()
+        sys.setswitchinterval(SESSION_SWITCH_INTERVAL_S)
         try:
             self.streamer.stream(self.feed)
             problems = link.stop_all(estop=False)
@@ -216,6 +225,7 @@ class JogSession:  # RE-POINT: a session of the new jog (JogCommand shared with 
             self.backend.say(f"jog session failed ({self.error}); the controllers were e-stopped")
         finally:
             self.feed._planner.shutdown(wait=False)
+            sys.setswitchinterval(switch)
             self.ended.set()
 
     def post(self, command: Callable[[], None]) -> None:

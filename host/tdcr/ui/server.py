@@ -27,7 +27,6 @@ import pathlib
 import re
 import secrets
 import signal
-import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -190,18 +189,19 @@ class Dashboard:
     async def _broadcast(self) -> None:
         """A frame to every client on new telemetry, at most rate_hz of them per second."""
         period = 1.0 / self.rate_hz
-        last = 0.0
+        due = 0.0  # frames keep to a grid of `period`, so rate_hz of them come per second
         while True:
             with contextlib.suppress(asyncio.TimeoutError):
                 await asyncio.wait_for(self._telemetry.wait(), IDLE_FRAME_S)
-            wait = last + period - time.monotonic()
+            wait = due - time.monotonic()
             if wait > 0:
                 await asyncio.sleep(wait)
             self._telemetry.clear()
             self._pending = False
             if not self.clients:
                 continue
-            last = time.monotonic()
+            now = time.monotonic()
+            due = max(due + period, now - period / 2)
             frame = self.backend.snapshot()
             frame["type"] = "telemetry"
             frame["sent"] = time.time()
@@ -491,11 +491,6 @@ def serve(robot: str | None = None, connect: list[str] | None = None, timeout: f
     """Connect to the robot, serve the dashboard until SIGINT/SIGTERM, then disarm and close."""
     if not is_loopback(host) and token is not None and len(token) < 12:
         raise UsageError("--token must be at least 12 characters")
-    # This process runs CPU-bound Python (the jog's IK planner, the page's shapes and JSON) beside
-    # the link's receive threads. A thread that waits for I/O then waits up to one switch interval
-    # for the GIL per message; at the default 5 ms a busy planner delayed the receipt of telemetry
-    # until the streamer took a controller for lost (nothing for 0.5 s). 1 ms hands it over sooner.
-    sys.setswitchinterval(0.001)
     backend = RobotBackend.open(robot, connect, timeout=timeout, record_dir=record_dir,
                                 telemetry_hz=telemetry_hz)
     try:
