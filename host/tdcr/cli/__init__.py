@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "tdcr.cli.chain",
     "tdcr.cli.param",
     "tdcr.cli.calibrate",
+    "tdcr.cli.ui",
 ]
 
 
