@@ -68,7 +68,7 @@ TEST_STAGES := test-host test-firmware firmware-size qemu-test test-system test-
 test: $(STAMP)
 	@MAKE="$(MAKE)" $(PYTHON) tools/run_stages.py $(TEST_STAGES)
 
-test-host: $(STAMP) protocol
+test-host: $(STAMP) protocol ui-deps
 	$(VPY) -m pytest -q tests/host
 
 test-firmware: $(STAMP) protocol

@@ -101,13 +101,14 @@ class StreamSettings:
         return self
 
 
-def _close_link(link, armed_flag: list) -> None:
+def _close_link(link, armed_flag: list, owns_link: bool = True) -> None:
     """Finalizer: a session dropped or left open at interpreter exit disarms what it armed."""
     try:
         if armed_flag[0] or link.started_motion:
             link.stop_all(estop=False)
     finally:
-        link.close()
+        if owns_link:
+            link.close()
 
 
 class Session:
@@ -116,10 +117,21 @@ class Session:
     def __init__(self, robot: Robot, connections: Sequence[str], timeout: float = 5.0,
                  sync_clocks: bool = True):
         from tdcr.link import RobotLink
+        self._setup(robot, RobotLink.connect(list(connections), timeout=timeout, sync_clocks=sync_clocks), True)
+
+    @classmethod
+    def over(cls, robot: Robot, link) -> "Session":
+        """A session on a RobotLink opened elsewhere: closing it disarms what it armed and leaves
+        the link open for its owner."""
+        session = cls.__new__(cls)
+        session._setup(robot, link, False)
+        return session
+
+    def _setup(self, robot: Robot, link, owns_link: bool) -> None:
         self.robot = robot
-        self.link = RobotLink.connect(list(connections), timeout=timeout, sync_clocks=sync_clocks)
+        self.link = link
         self._armed = [False]  # shared with the finalizer: this session armed the controllers
-        self._finalizer = weakref.finalize(self, _close_link, self.link, self._armed)
+        self._finalizer = weakref.finalize(self, _close_link, self.link, self._armed, owns_link)
         self._lock = threading.RLock()  # one motion at a time from this session
         self._model = None
         # The first telemetry shows where the robot is; without it no command can check its state.

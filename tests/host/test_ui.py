@@ -100,7 +100,10 @@ def test_one_page_drives_the_others_watch_and_anyone_stops(backend, fake):
             assert not refused["ok"] and "browser 1" in refused["message"] and "drives" in refused["message"]
             assert fake.state == DISARMED and fake.faults  # b moved nothing
 
-            assert (await command(a, "home", 3, method="current"))["ok"]
+            # Declaring this pose home on a real board needs the user's word (the page asks).
+            unconfirmed = await command(a, "home", 30, method="current")
+            assert not unconfirmed["ok"] and "straight" in unconfirmed["message"], unconfirmed
+            assert (await command(a, "home", 3, method="current", straight=True))["ok"]
             await wait_until(lambda: homed(backend), 5.0, "homing")
             armed = await command(a, "arm", 4)
             assert armed["ok"], armed["message"]
@@ -120,7 +123,7 @@ def test_a_driver_leaving_disarms_the_robot(backend, fake):
             a = await session.ws_connect(server.make_url("/ws"))
             await a.send_json({"type": "take"})
             await receive(a, lambda m: m["type"] == "control" and m["driving"])
-            assert (await command(a, "home", 1, method="current"))["ok"]
+            assert (await command(a, "home", 1, method="current", straight=True))["ok"]
             await wait_until(lambda: homed(backend), 5.0, "homing")
             assert (await command(a, "arm", 2))["ok"]
             await wait_until(lambda: fake.state == ARMED, 5.0, "armed")
@@ -179,7 +182,7 @@ def test_actuator_and_tilt_jogs_move_the_cables_by_the_step(backend, fake):
             a = await session.ws_connect(server.make_url("/ws"))
             await a.send_json({"type": "take"})
             await receive(a, lambda m: m["type"] == "control" and m["driving"])
-            assert (await command(a, "home", 1, method="current"))["ok"]
+            assert (await command(a, "home", 1, method="current", straight=True))["ok"]
             await wait_until(lambda: homed(backend), 5.0, "homing")
             assert (await command(a, "arm", 2))["ok"]
             await wait_until(lambda: fake.state == ARMED, 5.0, "armed")

@@ -14,7 +14,6 @@ from an executor, never from its event loop (snapshot() is the exception: it onl
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import datetime
 import itertools
@@ -37,6 +36,7 @@ from tdcr.kinematics import Bend, batch_forward, bends_from_cables, cable_length
 from tdcr.link import RobotLink, state_name
 from tdcr.motion import KinematicModel, Streamer, joint_move
 from tdcr.motion import jog as jog_module
+from tdcr.session import Recorder as SessionRecorder
 
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 FIRMWARE_CABLE_STATE_HZ = 20.0  # the firmware's default TDCR_CABLE_STATE rate, restored on close
@@ -257,13 +257,13 @@ class Recording:
     def __init__(self, backend: "RobotBackend", path: pathlib.Path, rate_hz: float = 20.0):
         self.path = path
         self.started = time.time()
-        self._recorder = robot_cli._Recorder(path, backend.link, backend.model, backend.robot.name, rate_hz)
+        self._recorder = SessionRecorder(path, backend.link, backend.model, backend.robot.name, rate_hz)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ui-recording", daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
-        period = self._recorder.period / self._recorder._scale  # host s between rows
+        period = self._recorder.period / self._recorder.scale  # host s between rows
         while not self._stop.is_set():
             self._recorder.sample()
             self._stop.wait(min(0.01, period / 2))
@@ -325,6 +325,7 @@ class RobotBackend:
             channel.add_listener(self.loss)
         self.jog = JogSettings(steps=dict(STEP_DEFAULTS), speed=1.0)
         self.session: JogSession | None = None
+        self.robot_session = None  # the tdcr.session.Session when opened with open()
         self.recording: Recording | None = None
         self.last_recording: pathlib.Path | None = None
         self._lock = threading.RLock()  # one robot command at a time
@@ -345,21 +346,18 @@ class RobotBackend:
     @classmethod
     def open(cls, robot_name: str | None = None, connect: list[str] | None = None, timeout: float = 5.0,
              record_dir: str | pathlib.Path = ".", telemetry_hz: float | None = 30.0) -> "RobotBackend":
-        # RE-POINT: tdcr.connect(robot=..., connect=...) gives the session that replaces link + model.
-        args = argparse.Namespace(robot=robot_name, connect=connect, timeout=timeout)
-        robot = robot_cli._robot(args)
-        link = RobotLink.connect(robot_cli._connections(args), timeout=timeout, sync_clocks=True)
+        from tdcr.session import connect as connect_robot
+        robot_session = connect_robot(robot_name, connect, timeout=timeout)
         try:
-            link.telemetry.wait(lambda t: all(c.component_id in t.heartbeats for c in link.controllers), 1.5)
-            robot_cli._check_robot_matches(robot, link)
-            model = KinematicModel(robot, link.segments)
-            backend = cls(robot, link, model, pathlib.Path(record_dir), telemetry_hz)
+            model = robot_session.model  # checks the robot file against the controllers
+            backend = cls(robot_session.robot, robot_session.link, model, pathlib.Path(record_dir), telemetry_hz)
+            backend.robot_session = robot_session
             if telemetry_hz:
                 backend._set_cable_state_rate(telemetry_hz)
-            robot_cli._measured_cables(link, model)  # telemetry must flow, or the page has nothing
+            robot_session.cables()  # telemetry must flow, or the page has nothing
             return backend
         except BaseException:
-            link.close()
+            robot_session.close()
             raise
 
     def _set_cable_state_rate(self, hz: float) -> None:
@@ -381,7 +379,10 @@ class RobotBackend:
         if self.telemetry_hz:
             with contextlib.suppress(LinkError):
                 self.link.set_message_interval(protocol.MAVLINK_MSG_ID_TDCR_CABLE_STATE, FIRMWARE_CABLE_STATE_HZ)
-        self.link.close()
+        if self.robot_session is not None:
+            self.robot_session.close()
+        else:
+            self.link.close()
 
     # -- messages for the page ---------------------------------------------------------------------
     def _on_record(self, record) -> None:
@@ -426,6 +427,7 @@ class RobotBackend:
             "step_limits": {m: list(v) for m, v in STEP_LIMITS.items()},
             "speed_limits": list(SPEED_LIMITS),
             "home_tip": self.model.tip_from_cables(self.model.home_cables()).tolist(),
+            "simulated": all(c.board == "sim" for c in self.link.controllers),
         }
 
     def _cables(self, states, field: str) -> np.ndarray | None:
@@ -522,39 +524,20 @@ class RobotBackend:
                 "rows": recording.rows if recording else 0,
                 "last": str(self.last_recording) if self.last_recording else None}
 
-    def status_report(self) -> dict:  # RE-POINT: session.status()
-        """What `tdcr status --json` prints, from this link (the same fields, built the same way)."""
-        link = self.link
-        robot_cli._request_controller_status(link)
-        states = link.telemetry.newest_cable_states()
-        report = {"robot": self.robot.name, "controllers": []}
-        for controller in link.controllers:
-            flags = link.fault_flags(controller)
-            entry = {
-                "name": controller.name, "component": controller.component_id,
-                "connection": controller.channel.connection, "board": controller.board,
-                "firmware": controller.segments[0].firmware_version_text if controller.segments else "",
-                "state": state_name(link.state(controller)), "faults": protocol.fault_names(flags),
-                "loop": robot_cli._loop_health(link.telemetry.statuses.get(controller.component_id)),
-                "segments": {},
-            }
-            for info in controller.segments:
-                cable = states.get(info.segment)
-                entry["segments"][info.segment] = None if cable is None else {
-                    "length": list(cable.length), "setpoint": list(cable.length_setpoint),
-                    "queue_depth": cable.queue_depth}
-            report["controllers"].append(entry)
-        try:
-            report["tip"] = self.model.tip_from_cables(robot_cli._measured_cables(link, self.model)).tolist()
-        except (LinkError, MotionError) as exc:
-            report["tip"] = None
-            report["tip_problem"] = str(exc)
-        report["log"] = [f"[{e.component_id}] {e.text}" for e in link.telemetry.log]
-        return report
+    def status_report(self) -> dict:
+        """What `tdcr status --json` prints: the session's own report."""
+        return self._robot_session().status()
+
+    def _robot_session(self):
+        if self.robot_session is None:
+            from tdcr.session import Session
+            self.robot_session = Session.over(self.robot, self.link)  # a link opened elsewhere (tests)
+            self.robot_session._model = self.model
+        return self.robot_session
 
     # -- commands ---------------------------------------------------------------------------------------
     def _blocking(self, allow: tuple[str, ...] = ()) -> list[str]:
-        return [text for kind, text in robot_cli._blockers(self.link) if kind not in allow]
+        return [text for kind, text in self._robot_session().blockers() if kind not in allow]
 
     def _end_session(self) -> None:
         session = self.session
@@ -581,9 +564,9 @@ class RobotBackend:
             blocking = self._blocking(allow=("not armed",))
             if blocking:
                 raise MotionError("cannot arm: " + "; ".join(blocking))
-            measured = robot_cli._measured_cables(self.link, self.model)
+            measured = self._robot_session().cables()
             session = JogSession(self, measured)  # builds the IK seed table before arming
-            if any(kind == "not armed" for kind, _ in robot_cli._blockers(self.link)):
+            if any(kind == "not armed" for kind, _ in self._robot_session().blockers()):
                 self.link.arm()
             self.session = session
             session.start()
@@ -605,14 +588,14 @@ class RobotBackend:
             self.link.clear_faults()
             return "faults cleared"
 
-    def home(self, method: str) -> str:  # RE-POINT: session.home()
+    def home(self, method: str, straight: bool = False) -> str:
+        """Start homing; the page follows it in the state panel. "current" needs straight=True
+        off the sim: the user confirmed the robot is straight at home (the page asks)."""
         with self._lock:
-            if method not in robot_cli.HOME_METHODS:
-                raise UsageError(f"homing method {method!r}: one of {', '.join(robot_cli.HOME_METHODS)}")
             if self.session is not None and self.session.active:
                 raise MotionError("disarm before homing")
             self.session = None
-            self.link.home(robot_cli.HOME_METHODS[method])
+            self._robot_session().home(method, wait=False, straight=straight)
             return f"homing ({method}) started"
 
     def _session(self) -> JogSession:

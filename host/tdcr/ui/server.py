@@ -354,7 +354,7 @@ class Dashboard:
                 raise UsageError(f"{name}: {value!r} is not a number") from None
 
         table = {
-            "home": lambda: b.home(str(args.get("method", "current"))),
+            "home": lambda: b.home(str(args.get("method", "end-stop")), straight=args.get("straight") is True),
             "arm": b.arm,
             "disarm": b.disarm,
             "clear": b.clear_faults,

@@ -540,7 +540,17 @@ function wire() {
   $("take-control").addEventListener("click", () => { state.wantControl = true; send({ type: "take" }); });
   $("release-control").addEventListener("click", () => { state.wantControl = false; send({ type: "release" }); });
   for (const button of document.querySelectorAll("[data-op]")) {
-    button.addEventListener("click", () => run(button.dataset.op, button.dataset.method ? { method: button.dataset.method } : {}));
+    button.addEventListener("click", () => {
+      const args = button.dataset.method ? { method: button.dataset.method } : {};
+      // Declaring this pose home is only right when the robot is straight at home_position
+      // (the sim is, and needs no question; the server refuses it on a robot without the answer).
+      if (args.method === "current" && !(state.description && state.description.simulated) &&
+          !window.confirm("Declare this pose home? Only if the robot is straight with every actuator at home_position.")) {
+        return;
+      }
+      if (args.method === "current") args.straight = true;
+      run(button.dataset.op, args);
+    });
   }
   for (const button of document.querySelectorAll(".jog")) {
     button.addEventListener("click", () => run("jog", { axis: button.dataset.axis }));
