@@ -36,6 +36,11 @@ ARMED, DISARMED, HOMING, FAULT, ESTOP = 3, 1, 2, 4, 5
 FAULT_NOT_HOMED = 256
 HOME_METHODS = {"end-stop": 0, "current": 1}
 RECORD_RATE_HZ = 20.0  # rows per second of a motion's recording, on the robot's clock
+# A jog's setpoint lead (robot s): a key shows in motion this much after its first new setpoint
+# (sent ~5 ms after the key); planned motions queue as much as fits. 0.05 s was tried: on the 4x
+# sim under two busy loops (12.5 ms of host margin) setpoints arrived late in 2 of 4 runs; 0.1 s
+# passed every run. Shorter on a quiet host: --lead (StreamSettings.lead).
+JOG_LEAD_S = 0.1
 
 
 def connect(robot: Robot | str | pathlib.Path | None = None, connect: str | Sequence[str] | None = None,
@@ -381,45 +386,81 @@ class Session:
                 for c, state, flags in failed) + "; see `tdcr status` for the controllers' messages")
 
     # --- motions ---------------------------------------------------------------------------------
-    def move(self, position: Sequence[float] | None = None, *, cables: Sequence[float] | None = None,
+    def move(self, position: Sequence[float] | None = None, *, direction: Sequence[float] | None = None,
+             exact: str = "position", angle_tolerance: float = math.radians(1.0),
+             arcs: Sequence | None = None, cables: Sequence[float] | None = None,
+             actuator: int | None = None, to: float | None = None,
              path: str = "line", profile: str = "min-jerk", tolerance: float = 1e-3,
              arm: bool = True, record: str | pathlib.Path | None = None,
              on_progress: Callable | None = None, on_start: Callable | None = None,
              **stream) -> MotionReport:
-        """Move the tip to `position` (m, base frame; along a straight line, or path="joint" straight
-        in cable space) or the actuators to `cables` (m). tolerance (m): go to the nearest reachable
-        tip when it is at most this far. arm=False: the controllers must be armed already (`tdcr
-        arm`). on_start(trajectory) is called once the plan passed every check, before arming.
-        stream: speed_scale, rate, lead (StreamSettings)."""
-        from tdcr.motion import joint_move, line_move, make_profile
+        """Move to one kind of target:
+        - position (m, base frame) and/or direction (the tip's z axis): path="line" moves the tip
+          straight (and turns it evenly), "joint" straight in cable space; exact says what is met
+          exactly when not both can be ("position" or "direction"); tolerance (m) and
+          angle_tolerance (rad) accept the nearest reachable pose that far off;
+        - arcs: one Arc (or (s, kappa, phi)) per segment, base first, straight in cable space;
+        - cables: cable lengths (m, actuator order), straight in cable space;
+        - actuator (0-based) and to (m from its retracted end stop): bring-up, one actuator, the
+          others held.
+        arm=False: the controllers must be armed already (`tdcr arm`). on_start(trajectory) is
+        called once the plan passed every check, before arming. stream: speed_scale, rate, lead."""
+        from tdcr.kinematics import Arc
+        from tdcr.motion import make_profile, moves
+        from tdcr.motion.limits import Where, check_arcs
         settings = StreamSettings(**stream).check()
-        if (position is None) == (cables is None):
-            raise UsageError("move needs a position or cable lengths (one of them)")
+        kinds = [name for name, given in (("position/direction", position is not None or direction is not None),
+                                          ("arcs", arcs is not None), ("cables", cables is not None),
+                                          ("actuator", actuator is not None or to is not None)) if given]
+        if len(kinds) != 1:
+            raise UsageError("move needs one kind of target: position and/or direction, arcs, cables, "
+                             f"or actuator with to (got {', '.join(kinds) or 'none'})")
         if path not in ("line", "joint"):
             raise UsageError(f"path {path!r}: line or joint")
         if not (math.isfinite(tolerance) and tolerance >= 0):
             raise UsageError(f"tolerance {tolerance!r} m must be a finite distance >= 0")
+        if not (math.isfinite(angle_tolerance) and angle_tolerance > 0):
+            raise UsageError(f"angle tolerance {angle_tolerance!r} rad must be > 0")
         shape = make_profile(profile)
         with self._lock:
             model = self.model
             self._refuse_unless_ready(arm, "move")
             start = self.cables()
-            if cables is not None:
+            target, consistent = None, True
+            if kinds[0] == "position/direction":
+                goal_position = None if position is None else _finite_vector(position, 3, "position")
+                goal_direction = None if direction is None else _finite_vector(direction, 3, "direction")
+                if goal_direction is not None:
+                    norm = float(np.linalg.norm(goal_direction))
+                    if norm < 1e-9:
+                        raise UsageError("direction: must not be zero")
+                    goal_direction = goal_direction / norm
+                trajectory = moves.pose_move(model, start, goal_position, goal_direction, exact=exact, path=path,
+                                             speed_scale=settings.speed_scale, profile=shape,
+                                             tolerance=tolerance, angle_tolerance=angle_tolerance)
+                if goal_position is not None:
+                    target = model.tip_from_cables(trajectory.end)
+            elif kinds[0] == "arcs":
+                shapes = [a if isinstance(a, Arc) else Arc(*map(float, a)) for a in arcs]
+                if len(shapes) != model.segment_count:
+                    raise UsageError(f"arcs: {len(shapes)} given, the robot has {model.segment_count} segments")
+                check_arcs(model, [shapes], Where("move --arc"))
+                trajectory = moves.arc_move(model, start, shapes, settings.speed_scale, shape)
+            elif kinds[0] == "cables":
                 goal = _finite_vector(cables, model.actuator_count, "cable lengths")
-                trajectory, target = joint_move(model, start, goal, settings.speed_scale, shape), None
+                trajectory = moves.cable_move(model, start, goal, settings.speed_scale, shape)
             else:
-                target = _finite_vector(position, 3, "position")
-                if path == "line":
-                    trajectory = line_move(model, start, target, settings.speed_scale, shape,
-                                           goal_tolerance=tolerance)
-                else:
-                    outcome = model.solve(target, near_cables=start)
-                    if not outcome.reachable and outcome.error > tolerance:
-                        raise MotionError(outcome.reason(target))
-                    trajectory = joint_move(model, start, outcome.cables, settings.speed_scale, shape)
-                target = trajectory.tips[-1] if trajectory.tips is not None else model.tip_from_cables(trajectory.end)
+                if actuator is None or to is None:
+                    raise UsageError("actuator and to go together")
+                trajectory = moves.actuator_move(model, start, int(actuator), float(to), settings.speed_scale, shape)
+                consistent = False  # one cable alone, off every shape on purpose: bring-up
             return self.run(trajectory, source="move", target_tip=target, arm=arm, record=record,
-                            on_progress=on_progress, on_start=on_start, settings=settings)
+                            on_progress=on_progress, on_start=on_start, settings=settings,
+                            consistent=consistent)
+
+    def time_scale(self) -> float:
+        """Robot seconds per host second (the controllers' median clock rate; 1 on hardware)."""
+        return statistics.median(c.clock.map.rate for c in self.link.controllers)
 
     def plan_play(self, file: str | pathlib.Path, speed_scale: float = 1.0, stretch: bool = False):
         """The trajectory of a play file from where the robot is, checked: (trajectory, final tip)."""
@@ -473,13 +514,14 @@ class Session:
 
     def run(self, trajectory, *, source: str = "motion", target_tip=None, arm: bool = True,
             record: str | pathlib.Path | None = None, on_progress: Callable | None = None,
-            on_start: Callable | None = None, settings: StreamSettings | None = None) -> MotionReport:
+            on_start: Callable | None = None, settings: StreamSettings | None = None,
+            consistent: bool = True) -> MotionReport:
         """Check a planned trajectory against every limit, then arm, stream and disarm."""
         from tdcr.motion.limits import Where, check_motion
         settings = (settings or StreamSettings()).check()
         with self._lock:
             model = self.model
-            check_motion(model, trajectory, Where(source))
+            check_motion(model, trajectory, Where(source), consistent)
             if on_start is not None:
                 on_start(trajectory)
             return self._drive(lambda streamer, progress: streamer.run(trajectory, on_progress=progress),

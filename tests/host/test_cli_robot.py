@@ -93,6 +93,70 @@ def test_unreachable_target_is_refused_with_the_nearest_reachable_tip(fake, caps
     assert not fake.setpoints
 
 
+def _final_cables(fake):
+    return np.array(fake.setpoints[-1][2])
+
+
+# A move ends once the measured cables are within the streamer's settle tolerance (0.1 mm) of the
+# end; when the host runs late, the last setpoint sent can still be short of it by as much.
+SETTLED = 2e-4
+
+
+def test_move_by_direction_arc_cables_and_one_actuator(fake, capsys):
+    assert tdcr(fake, "home") == 0
+    model = KinematicModel(load_robot("prototype"))
+    # A direction alone: one segment's direction fixes its bend.
+    bent = model.cables_from_arcs([Arc(0.22, 3.0, 0.8)])
+    direction = model.tip_frame_from_cables(bent)[:3, 2]
+    code = tdcr(fake, "move", "--robot", "prototype", "--direction", ",".join(f"{v:.9f}" for v in direction), "--arm")
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    np.testing.assert_allclose(_final_cables(fake), bent, atol=SETTLED)
+    # --arc: the shape itself.
+    shape = model.cables_from_arcs([Arc(0.22, 2.0, -1.0)])
+    assert tdcr(fake, "move", "--robot", "prototype", "--arc", "0.22,2,-1", "--arm") == 0, capsys.readouterr().err
+    np.testing.assert_allclose(_final_cables(fake), shape, atol=SETTLED)
+    # --cables: lengths given.
+    lengths = model.cables_from_arcs([Arc(0.22, 1.0, 2.0)])
+    assert tdcr(fake, "move", "--robot", "prototype", "--cables", ",".join(f"{v:.9f}" for v in lengths),
+                "--arm") == 0, capsys.readouterr().err
+    np.testing.assert_allclose(_final_cables(fake), lengths, atol=SETTLED)
+    # --actuator N --to MM: only that one moves, to that position along its stroke.
+    assert tdcr(fake, "move", "--robot", "prototype", "--actuator", "2", "--to", "80", "--arm") == 0, \
+        capsys.readouterr().err
+    final = _final_cables(fake)
+    # 80 mm from the retracted stop, 5 mm past home_position: with cable_pull "retract" the
+    # cable is 5 mm longer than straight (docs/robot.md, "Actuator position").
+    assert final[1] == pytest.approx(0.22 + (0.080 - 0.075), abs=SETTLED)
+    np.testing.assert_allclose(final[[0, 2]], lengths[[0, 2]], atol=SETTLED)
+    assert fake.state == DISARMED and not fake.faults
+
+
+def test_move_direction_out_of_reach_is_refused_naming_the_nearest(fake, capsys):
+    fake.faults = 0
+    assert tdcr(fake, "move", "--robot", "prototype", "--direction", "0,0,-1", "--arm") == 4
+    err = capsys.readouterr().err
+    assert "deg from the nearest one the robot can point" in err and err.count("\n") == 1
+    assert not fake.setpoints
+
+
+@pytest.mark.parametrize("argv,fragment", [
+    ([], "give a target"),
+    (["--position", "0,0,0.2", "--arc", "0.22,1,0"], "one kind of target"),
+    (["--actuator", "2"], "go together"),
+    (["--actuator", "4", "--to", "10"], "actuators 1..3"),
+    (["--actuator", "1", "--to", "151"], "within its stroke"),
+    (["--direction", "0,0,0"], "must not be zero"),
+    (["--arc", "0.22,9,0", "--arc", "0.22,1,0"], "one --arc"),
+    (["--cables", "0.2,0.2"], "expected 3 values"),
+    (["--direction", "0,0,1", "--angle-tolerance", "0"], "angle-tolerance"),
+])
+def test_move_target_usage_errors(fake, capsys, argv, fragment):
+    assert tdcr(fake, "move", "--robot", "prototype", *argv) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and err.count("\n") == 1
+
+
 def _interrupt(*_args, **_kwargs):
     raise KeyboardInterrupt
 
@@ -192,7 +256,7 @@ def test_validate_tracker_export_against_a_reference(tmp_path, capsys):
     assert result["n"] == 10 and "y" not in result
 
 
-def test_jog_through_a_pipe_moves_and_explains_unreachable_targets(monkeypatch, capsys):
+def test_jog_through_a_pipe_slides_along_the_boundary_and_arrows_do_not_quit(monkeypatch, capsys):
     fake = FakeController(time_scale=SCALE).start()
     try:
         _jog_session(fake, monkeypatch, capsys)
@@ -212,10 +276,12 @@ def _jog_session(fake, monkeypatch, capsys):
 
     def type_keys():
         time.sleep(0.8)
-        for key in ("r", "+", "d", "d"):  # +z is out of reach: the segment cannot stretch
-            os.write(write_fd, key.encode())
-            time.sleep(0.1)
-        time.sleep(1.0)
+        # +z from straight is out of reach (the segment cannot stretch); then double the speed and
+        # the step, and two taps toward +x: a letter, then an arrow (which must not quit).
+        for key in (b"r", b"+", b"d", b"\x1b[C"):
+            os.write(write_fd, key)
+            time.sleep(1.0)
+        time.sleep(0.5)
         os.write(write_fd, b"q")
 
     threading.Thread(target=type_keys, daemon=True).start()
@@ -224,11 +290,12 @@ def _jog_session(fake, monkeypatch, capsys):
     os.close(read_fd)
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert "unreachable: target (0.0000, 0.0000, 0.2250) m is outside" in out.out
-    assert "step 10.0 mm" in out.out
-    # Two 10 mm steps in +x, each onto the nearest point of the segment's curved workspace.
-    assert re.search(r"target    x \+0\.0(19|20)\d  y \+0\.0000", out.out)
-    assert "nearest reachable point" in out.out
+    assert "out of reach: sliding along the workspace boundary" in out.out
+    assert "speed x2" in out.out and "step 10.00 mm" in out.out
+    # Two 10 mm taps in +x, along the segment's curved workspace (y stays 0).
+    last = out.out.rsplit("tdcr jog", 1)[1]
+    assert re.search(r"tip       x \+0\.0(19|20)\d  y \+0\.0000", last), last
+    assert "motion    still" in last
     assert "controller 0 (segment 0): ARMED" in out.out
     assert fake.state == DISARMED
     # It really moved: the last setpoints bend the segment toward +x.
@@ -242,3 +309,51 @@ def test_home_by_current_pose_needs_the_users_word_off_the_sim(fake, capsys):
     assert "--yes" in capsys.readouterr().err and fake.state != ARMED
     assert tdcr(fake, "home", "--method", "current", "--yes") == 0
     assert "homed" in capsys.readouterr().out
+
+
+def test_the_jog_library_is_driven_by_buttons_without_a_terminal(fake):
+    # docs/jog.md "The library": what a dashboard does. hold/release like a mouse button, a
+    # mode change, a quit; the stream runs on its own thread.
+    from tdcr.cli.robot import JOG_LEAD_S
+    from tdcr.link import RobotLink
+    from tdcr.motion import Streamer
+    from tdcr.motion.jog import JogSession
+
+    assert tdcr(fake, "home") == 0
+    robot = load_robot("prototype")
+    with RobotLink.connect([fake.connection], timeout=2) as link:
+        assert link.telemetry.wait(lambda t: 0 in t.cable_states, 2.0)
+        model = KinematicModel(robot, link.segments)
+        measured = np.asarray(link.telemetry.newest_cable_states()[0].length[:3])
+        streamer = Streamer(link, model.slices, rate_hz=50.0, lead_time=JOG_LEAD_S)
+        session = JogSession(model, measured, tick=1 / 50.0, time_scale=streamer.time_scale())
+        session.start()
+        link.arm()
+        errors = []
+        thread = threading.Thread(target=lambda: errors.append(streamer.stream(session.feed)), daemon=True)
+        thread.start()
+        command = session.command
+        try:
+            command.hold("+x")
+            time.sleep(2.0 / SCALE)  # 2 s of robot time at 5 mm/s
+            command.release()
+            time.sleep(1.5 / SCALE)
+            moved = session.view().commanded_tip
+            # Held for more than a click's step, along the segment's surface; then still.
+            assert moved[0] > 0.006 and abs(moved[1]) < 1e-4, moved
+            time.sleep(0.5)
+            assert np.linalg.norm(session.view().commanded_tip - moved) < 1e-9
+            command.set_mode("actuator")
+            before = session.feed.last_sent.copy()
+            command.hold("+")
+            command.release()  # a click: one cable step (2 mm) on actuator 1
+            time.sleep(2.0 / SCALE)
+            change = session.feed.last_sent - before
+            assert change[0] == pytest.approx(-0.002, abs=1e-6) and np.allclose(change[1:], 0.0, atol=1e-9)
+        finally:
+            command.request_quit()
+            thread.join(timeout=5.0)
+            session.close()
+        assert not thread.is_alive() and errors and errors[0].setpoints > 0
+        link.disarm()
+    assert fake.state == DISARMED and not fake.faults

@@ -14,7 +14,7 @@ import pytest
 from aiohttp.test_utils import TestServer
 
 from fake_controller import ARMED, DISARMED, ESTOP, FakeController
-from tdcr.kinematics import Arc, bends_from_cables
+from tdcr.kinematics import Arc
 from tdcr.motion import KinematicModel
 from tdcr.robot import load_robot
 from tdcr.ui.backend import RobotBackend, ShapeLayout
@@ -174,9 +174,7 @@ def test_pages_from_other_sites_and_hosts_are_refused_and_a_remote_bind_needs_th
     asyncio.run(scenario())
 
 
-def test_actuator_and_tilt_jogs_move_the_cables_by_the_step(backend, fake):
-    model = KinematicModel(load_robot("prototype"))
-
+def test_actuator_jogs_move_the_cables_by_the_step_and_tilt_needs_two_segments(backend, fake):
     async def scenario():
         async with served(backend) as (_, server, session):
             a = await session.ws_connect(server.make_url("/ws"))
@@ -192,14 +190,9 @@ def test_actuator_and_tilt_jogs_move_the_cables_by_the_step(backend, fake):
             goal = start + [0, 0.002, 0]
             await wait_until(lambda: np.allclose(fake.segments[0].lengths, goal, atol=2e-5), 10.0,
                              "actuator 1 two mm longer")
-            tilt = 0.05  # rad
-            assert (await command(a, "jog_settings", 5, mode="tilt", step=tilt))["ok"]
-            before = bends_from_cables(model.robot, list(fake.segments[0].lengths))[0]
-            assert (await command(a, "jog", 6, axis="+x"))["ok"]
-            await wait_until(lambda: bends_from_cables(model.robot, list(fake.segments[0].lengths))[0].u
-                             > before.u + tilt - 0.002, 10.0, "the tip segment tilted toward +x")
-            after = bends_from_cables(model.robot, list(fake.segments[0].lengths))[0]
-            assert after.u == pytest.approx(before.u + tilt, abs=0.002) and after.v == pytest.approx(before.v, abs=0.002)
+            # Tilt holds the position: a 1-segment robot has no freedom left for it, and says so.
+            refused = await command(a, "jog_settings", 5, mode="tilt", step=0.05)
+            assert not refused["ok"] and "needs 2 segments" in refused["message"], refused
             # bad input: each a clear refusal, nothing moves
             for op, args, words in [("jog", {"axis": "+q"}, "jog axis"),
                                     ("jog_settings", {"step": 1.0}, "outside"),

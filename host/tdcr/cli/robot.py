@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from tdcr.errors import CommandError, MotionError, UsageError
-from tdcr.session import HOME_METHODS
+from tdcr.session import HOME_METHODS, JOG_LEAD_S
 
 
 # --- options shared by every command -----------------------------------------------------------
@@ -32,7 +32,6 @@ def _common(parser: argparse.ArgumentParser, robot: bool = True) -> None:
                         help="seconds to wait for the controllers to answer (default 5)")
 
 
-JOG_LEAD_S = 0.1  # a key acts within about this (robot s); planned motions queue as much as fits
 
 
 def _stream_options(parser: argparse.ArgumentParser, interactive: bool = False) -> None:
@@ -78,9 +77,11 @@ def register(subparsers) -> None:
     home.add_argument("--no-wait", action="store_true", help="return once homing has started")
     home.set_defaults(func=run_home)
 
-    move = subparsers.add_parser("move", help="move the tip to a position (straight line through IK)")
+    move = subparsers.add_parser("move", help="move the tip to a position and/or direction, a shape (--arc), "
+                                              "cable lengths, or one actuator (bring-up)")
     _common(move)
-    move.add_argument("--position", required=True, metavar="X,Y,Z", help="tip target in the base frame (m)")
+    from tdcr.cli.move_targets import add_move_target_options
+    add_move_target_options(move)
     move.add_argument("--path", choices=("line", "joint"), default="line",
                       help="line: straight tip line (default); joint: straight in cable space")
     move.add_argument("--profile", choices=("min-jerk", "trapezoid"), default="min-jerk")
@@ -107,10 +108,11 @@ def register(subparsers) -> None:
                         help="rows per second on the robot's clock (default 20)")
     record.set_defaults(func=run_record)
 
-    jog = subparsers.add_parser("jog", help="interactive: move the tip with keys")
+    jog = subparsers.add_parser("jog", help="interactive: move the tip with keys (held keys move continuously)")
     _common(jog)
-    jog.add_argument("--step", type=float, default=5.0, metavar="MM", help="initial step (default 5 mm)")
     _stream_options(jog, interactive=True)
+    from tdcr.cli.jog_screen import add_jog_options
+    add_jog_options(jog)
     jog.set_defaults(func=run_jog)
 
     validate = subparsers.add_parser("validate", help="RMSE (seed Eq. 8) of measured vs desired tip paths")
@@ -133,11 +135,11 @@ def register(subparsers) -> None:
 # --- helpers -------------------------------------------------------------------------------------
 
 @contextlib.contextmanager
-def _session(args, sync_clocks: bool = True):
+def _session(args, sync_clocks: bool = True, robot=None):
     """The robot session of one command (tdcr/session.py does the work); closed, and disarmed if
-    it armed anything, at the end."""
+    it armed anything, at the end. robot: the Robot already loaded for the command."""
     from tdcr.session import connect
-    with connect(getattr(args, "robot", None), args.connect, timeout=args.timeout,
+    with connect(robot or getattr(args, "robot", None), args.connect, timeout=args.timeout,
                  sync_clocks=sync_clocks) as session:
         yield session
 
@@ -197,14 +199,6 @@ def _finish(report) -> int:
     return 0
 
 
-def _parse_position(text: str) -> np.ndarray:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise UsageError(f"--position {text!r}: expected X,Y,Z in m") from None
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise UsageError(f"--position {text!r}: expected 3 finite numbers X,Y,Z in m")
-    return np.array(values)
 
 
 # --- commands ------------------------------------------------------------------------------------
@@ -297,19 +291,26 @@ def run_home(args) -> int:
 
 
 def run_move(args) -> int:
-    target = _parse_position(args.position)
+    from tdcr.cli.move_targets import parse_move_target
+    from tdcr.robot import load_robot
+    from tdcr import connections
+    robot = load_robot(connections.robot_name(args.robot))
+    target = parse_move_target(args, robot)  # bad input fails before any link is opened
     if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
         raise UsageError(f"--tolerance {args.tolerance:g}: a distance in mm >= 0")
     settings = _stream_settings(args)
     _check_output(args.record)
-    with _session(args) as session:
-        model = session.model
-        printer = _ProgressPrinter(model)
+    with _session(args, robot=robot) as session:
+        printer = _ProgressPrinter(session.model)
         try:
-            report = session.move(position=target, path=args.path, profile=args.profile,
-                                  tolerance=args.tolerance / 1000.0, arm=args.arm, record=args.record,
-                                  on_progress=printer, on_start=_say_moving, speed_scale=settings.speed_scale,
-                                  rate=settings.rate, lead=settings.lead)
+            report = session.move(position=target.position, direction=target.direction, exact=args.exact,
+                                  angle_tolerance=math.radians(args.angle_tolerance),
+                                  arcs=target.arcs or None, cables=target.cables,
+                                  actuator=target.actuator if target.kind == "actuator" else None,
+                                  to=target.actuator_position if target.kind == "actuator" else None,
+                                  path=args.path, profile=args.profile, tolerance=args.tolerance / 1000.0,
+                                  arm=args.arm, record=args.record, on_progress=printer, on_start=_say_moving,
+                                  speed_scale=settings.speed_scale, rate=settings.rate, lead=settings.lead)
         finally:
             printer.finish()
         return _finish(report)
@@ -342,26 +343,15 @@ def run_record(args) -> int:
 
 
 def run_jog(args) -> int:
-    from tdcr.motion.jog import JogFeed, KeyReader, controller_lines
-    if not 0 < args.step <= 50:
-        raise UsageError("--step must be in (0, 50] mm")
-    settings = _stream_settings(args)
+    from tdcr.cli.jog_screen import jog_settings, run_jog_session
+    settings = jog_settings(args)
+    stream = _stream_settings(args)
     _check_output(args.record)
     with _session(args) as session:
-        model = session.model
         session._refuse_unless_ready(args.arm, "jog")
-        keys = KeyReader(sys.stdin.fileno())
-        try:
-            feed = JogFeed(model, session.cables(), keys, sys.stdout,
-                           status=lambda: controller_lines(session.link), speed_scale=settings.speed_scale,
-                           step=args.step / 1000.0)
-            feed.draw(force=True)
-            report = session.stream(feed, arm=args.arm, record=args.record, settings=settings)
-        finally:
-            keys.close()  # the terminal gets its echo back, whatever ended the jog
-        feed.draw(force=True)
+        run_jog_session(session, settings, stream, sys.stdin.fileno(), sys.stdout, arm=args.arm,
+                        record=args.record)
         print("disarmed: the lead screws hold the pose (`tdcr arm` or --arm before the next motion)")
-        del report
     return 0
 
 

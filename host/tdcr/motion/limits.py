@@ -63,8 +63,10 @@ def check_arcs(model: KinematicModel, arcs: Sequence[Sequence[Arc]], where: Wher
                 raise MotionError(f"{where.of(i)}: segment {k}: length s = {arc.s:.4g} m, but its length {rule}")
 
 
-def check_knots(model: KinematicModel, knots: np.ndarray, where: Where) -> None:
-    """Every knot a shape the robot can take with every actuator inside its stroke."""
+def check_knots(model: KinematicModel, knots: np.ndarray, where: Where, consistent: bool = True) -> None:
+    """Every knot a shape the robot can take with every actuator inside its stroke. consistent=False
+    skips the cables-against-shape check, for bring-up moves of one actuator that the user asked
+    for knowing it is off every shape (stroke, curvature and length are still checked)."""
     robot = model.robot
     for i, cables in enumerate(np.atleast_2d(knots)):
         if not np.all(np.isfinite(cables)):
@@ -84,7 +86,7 @@ def check_knots(model: KinematicModel, knots: np.ndarray, where: Where) -> None:
             if not seg.length_min * (1 - _SLACK) <= bend.s <= seg.length_max * (1 + _SLACK):
                 raise MotionError(f"{where.of(i)}: segment {k}: length {bend.s:.4g} m outside "
                                   f"[{seg.length_min:.4g}, {seg.length_max:.4g}] m")
-        if robot.calibration is None:
+        if consistent and robot.calibration is None:
             # A calibration's mechanics allow slack cables by design; the nominal model does not.
             implied = np.array(cable_lengths(robot, bends))
             off = np.abs(implied - cables)
@@ -152,7 +154,7 @@ def check_timing(model: KinematicModel, trajectory: Trajectory, where: Where) ->
                           f"(a file: --stretch slows the steps at such corners)")
 
 
-def check_motion(model: KinematicModel, trajectory: Trajectory, where: Where) -> None:
+def check_motion(model: KinematicModel, trajectory: Trajectory, where: Where, consistent: bool = True) -> None:
     """The whole check: shapes and strokes at every knot, then speed and acceleration."""
-    check_knots(model, trajectory.knots, where)
+    check_knots(model, trajectory.knots, where, consistent)
     check_timing(model, trajectory, where)

@@ -1,11 +1,9 @@
 """The dashboard's one adapter to the robot: snapshots and shapes, jog, move, e-stop, params, recordings.
 
-The server and the page reach the robot only through RobotBackend. It is built on what the host
-has today: RobotLink (telemetry, heartbeats, commands, parameters), KinematicModel, Streamer,
-the terminal jog's JogFeed and the command logic of tdcr.cli.robot, imported rather than copied.
-When the session API (tdcr.connect()) and the continuous jog land, the methods and classes
-marked "RE-POINT" below are the ones to move onto them; nothing else in tdcr.ui talks to the
-robot, so that is the whole change.
+The server and the page reach the robot only through RobotBackend. It is built on the Python
+API: a tdcr.session (robot file, connections, status, blockers, homing, arming and disarming of
+every motion, recordings) and `tdcr jog`'s library (tdcr.motion.jog.JogSession, driven through
+its JogCommand), imported rather than copied.
 
 Threads: the link's receive threads feed the telemetry; one jog session (while armed) streams on
 its own thread; a recording samples on its own thread. The server calls the blocking methods
@@ -19,9 +17,7 @@ import datetime
 import itertools
 import math
 import pathlib
-import queue
 import statistics
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -30,12 +26,12 @@ from typing import Callable
 import numpy as np
 
 from tdcr import protocol
-from tdcr.cli import robot as robot_cli
 from tdcr.errors import LinkError, MotionError, MotionInterrupted, TdcrError, UsageError
-from tdcr.kinematics import Bend, batch_forward, bends_from_cables, cable_lengths, tendon_routing
+from tdcr.kinematics import batch_forward, bends_from_cables, tendon_routing
 from tdcr.link import RobotLink, state_name
-from tdcr.motion import KinematicModel, Streamer, joint_move
+from tdcr.motion import KinematicModel
 from tdcr.motion import jog as jog_module
+from tdcr.session import JOG_LEAD_S
 from tdcr.session import Recorder as SessionRecorder
 
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
@@ -43,16 +39,14 @@ FIRMWARE_CABLE_STATE_HZ = 20.0  # the firmware's default TDCR_CABLE_STATE rate, 
 JOG_RATE_HZ = 50.0  # setpoint rate of a jog session on the robot's clock, as `tdcr jog` uses
 MODES = ("translate", "tilt", "actuator")
 # Step bounds per jog mode (SI units: m, rad, m) and their defaults.
-STEP_LIMITS = {"translate": (jog_module.MIN_STEP, jog_module.MAX_STEP),
+# The page's jog modes and the terminal jog's they are.
+PAGE_MODES = {"translate": "base", "tilt": "tilt", "actuator": "actuator"}
+STEP_LIMITS = {"translate": (0.0005, 0.050),
                "tilt": (math.radians(0.5), math.radians(15.0)),
                "actuator": (0.0001, 0.010)}
 STEP_DEFAULTS = {"translate": 0.005, "tilt": math.radians(3.0), "actuator": 0.002}
-SPEED_LIMITS = (0.05, 1.0)  # fraction of the actuators' rated speed
+SPEED_LIMITS = (1 / 16, 1.0)  # of the jog's speed (JogCommand.set_speed_factor)
 AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
-# The terminal jog's key for each translate axis: the page presses the same keys.
-AXIS_KEYS = {("+" if sum(vec) > 0 else "-") + "xyz"[[abs(c) for c in vec].index(1)]: key
-             for key, vec in jog_module.KEYS.items()}
-SESSION_SWITCH_INTERVAL_S = 0.001
 CONTINUOUS_DISKS = 8  # disks drawn on a continuous-model segment (sections = 0)
 LOG_KEPT = 300
 
@@ -101,117 +95,45 @@ class LossCounter:
                     self.longest_gap.get(component, 0.0))
 
 
-class _NoKeys:
-    """The terminal jog reads keys from a file; the page's presses come through the command queue."""
-
-    eof = False
-
-    def read(self) -> str:
-        return ""
-
-
-class PageJogFeed(jog_module.JogFeed):  # RE-POINT: the new jog's JogCommand + JogFeed replace this class
-    """The terminal jog's feed, driven by the page: translate steps press the same keys `tdcr jog`
-    reads, move-to-point sets its target; tilt and one-actuator steps are cable-space moves.
-
-    Page commands are queued and run on the streaming thread in done(), where the terminal jog
-    handles its keys, so the feed's state has one writer as it has in `tdcr jog`.
-    """
-
-    def __init__(self, model: KinematicModel, start_cables: np.ndarray, speed_scale: float, step: float):
-        super().__init__(model, start_cables, _NoKeys(), out=None, status=lambda: [],
-                         speed_scale=speed_scale, step=step)
-        self.commands: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
-        self._cable_goal: np.ndarray | None = None  # a tilt / actuator target not yet started
-
-    # -- on the streaming thread ---------------------------------------------------------------
-    def done(self, robot_now, measured):
-        while True:
-            try:
-                command = self.commands.get_nowait()
-            except queue.Empty:
-                break
-            try:
-                command()
-            except (MotionError, ValueError) as exc:
-                self.say(str(exc))
-        return super().done(robot_now, measured)
-
-    def sample(self, robot_time: float):
-        if (self._cable_goal is not None and self._planning is None
-                and (self._move is None or robot_time - self._move_start >= self._move.duration)):
-            if self._move is not None:
-                self.commanded = self._move.end
-            goal, self._cable_goal = self._cable_goal, None
-            try:
-                self._move = joint_move(self.model, self.commanded, goal, self.speed_scale)
-                self._move_start = robot_time
-            except MotionError as exc:
-                self.say(str(exc))
-        return super().sample(robot_time)
-
-    def draw(self, force: bool = False) -> None:
-        pass  # the page draws
-
-    # -- commands (run by done()) ------------------------------------------------------------------
-    def step_toward(self, axis: str) -> None:
-        self.handle_key(AXIS_KEYS[axis])
-
-    def go_straight(self) -> None:
-        self.handle_key("0")
-
-    def go_to(self, tip: np.ndarray) -> None:
-        self._cable_goal = None
-        self.set_target(tip)
-        self.say("moving to (" + ", ".join(f"{v:.4f}" for v in tip) + ") m")
-
-    def go_cables(self, goal: np.ndarray, what: str) -> None:
-        """A cable-space target (tilt, one actuator), clipped to the cable limits."""
-        clipped = np.clip(goal, self.model.cable_min, self.model.cable_max)
-        if not np.allclose(clipped, goal, atol=1e-9):
-            self.say(f"{what}: at the cable limit ({self.model.limit_problem(goal)})")
-        tip = self.model.tip_from_cables(clipped)
-        self._cable_goal = clipped
-        self.target_cables = clipped
-        self.target_tip = self.wanted_tip = tip
-        self.say(what)
-
-    def cable_base(self) -> np.ndarray:
-        """Where the next cable-space step starts: the newest target, reached or not."""
-        return (self._cable_goal if self._cable_goal is not None else self.target_cables).copy()
-
-
-class JogSession:  # RE-POINT: a session of the new jog (JogCommand shared with its planner) replaces this
-    """The robot armed and streaming: the feed holds the pose and follows the page's jog and moves."""
+class JogSession:
+    """The robot armed and streaming: `tdcr jog`'s library (tdcr.motion.jog.JogSession) on a thread
+    of its own, driven by the page's buttons through its JogCommand; the tdcr.session arms it and
+    disarms it however the stream ends."""
 
     def __init__(self, backend: "RobotBackend", measured: np.ndarray):
         self.backend = backend
-        self.streamer = Streamer(backend.link, backend.model.slices, rate_hz=JOG_RATE_HZ,
-                                 lead_time=robot_cli.JOG_LEAD_S)
+        self.robot = backend._robot_session()
         settings = backend.jog
-        self.feed = PageJogFeed(backend.model, measured, settings.speed, settings.steps["translate"])
+        self.jog = jog_module.JogSession(
+            backend.model, measured, tick=1.0 / JOG_RATE_HZ, time_scale=self.robot.time_scale(),
+            settings=jog_module.JogSettings(step=settings.steps["translate"], tilt_step=settings.steps["tilt"],
+                                            cable_step=settings.steps["actuator"]))
+        self.command = self.jog.command
+        self.apply(settings)
+        self.streamer = None
         self.error: str | None = None
         self.estopped = False
         self.ended = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ui-jog-session", daemon=True)
 
+    def apply(self, settings: "JogSettings") -> None:
+        """The page's mode, steps, speed and actuator, on the fly."""
+        self.command.set_mode(PAGE_MODES[settings.mode])
+        self.command.set_actuator(settings.actuator)
+        self.command.update_settings(step=settings.steps["translate"], tilt_step=settings.steps["tilt"],
+                                     cable_step=settings.steps["actuator"])
+        self.command.set_speed_factor(settings.speed)
+
     def start(self) -> None:
+        self.jog.start()  # the planner, and the GIL switch interval the streamer needs
         self._thread.start()
 
     def _run(self) -> None:
-        link = self.backend.link
-        # The planner's IK is CPU-bound Python beside the link's receive threads, which wait up
-        # to one GIL switch interval per message: at the default 5 ms a busy planner delayed the
-        # receipt of telemetry until the streamer took a controller for lost (nothing for
-        # 0.5 s). 1 ms hands the GIL over sooner, for as long as the robot is armed (it costs
-        # CPU: more hand-overs).
-        switch = sys.getswitchinterval()
-        sys.setswitchinterval(SESSION_SWITCH_INTERVAL_S)
+        from tdcr.session import StreamSettings
         try:
-            self.streamer.stream(self.feed)
-            problems = link.stop_all(estop=False)
-            self.backend.say("disarmed: the lead screws hold the pose" +
-                             (f"; disarming failed: {'; '.join(problems)}" if problems else ""))
+            self.robot.stream(self.jog.feed, arm=True, settings=StreamSettings(rate=JOG_RATE_HZ, lead=JOG_LEAD_S),
+                              on_streamer=self._streaming)
+            self.backend.say("disarmed: the lead screws hold the pose")
         except MotionInterrupted as exc:
             if not self.estopped:
                 self.backend.say(str(exc))
@@ -219,23 +141,22 @@ class JogSession:  # RE-POINT: a session of the new jog (JogCommand shared with 
             if not self.estopped:
                 self.error = str(exc)
                 self.backend.say(f"motion stopped: {exc}")
-        except Exception as exc:  # never leave the robot armed behind a crashed thread
+        except Exception as exc:  # the session disarmed them; say what broke
             self.error = f"{type(exc).__name__}: {exc}"
-            link.stop_all(estop=True)
-            self.backend.say(f"jog session failed ({self.error}); the controllers were e-stopped")
+            self.backend.say(f"jog session failed ({self.error}); the controllers were disarmed")
         finally:
-            self.feed._planner.shutdown(wait=False)
-            sys.setswitchinterval(switch)
+            self.jog.close()
             self.ended.set()
 
-    def post(self, command: Callable[[], None]) -> None:
-        if self.ended.is_set():
-            raise MotionError("the robot is not armed (the jog session ended): arm it first")
-        self.feed.commands.put(command)
+    def _streaming(self, streamer) -> None:
+        self.streamer = streamer
+
+    def view(self):
+        return self.jog.view()
 
     def stop(self, timeout: float = 5.0) -> None:
-        """End streaming; the streamer disarms the controllers (Ctrl-C semantics)."""
-        self.streamer.stop_event.set()
+        """End streaming: the feed finishes, the session disarms the controllers."""
+        self.command.request_quit()
         self.ended.wait(timeout)
 
     @property
@@ -500,12 +421,10 @@ class RobotBackend:
             frame["shape"] = self.shape(measured)
         session = self.session
         if session is not None and session.active:
-            feed = session.feed
-            target = feed.target_cables
-            ghost = self.shape(target, with_tendons=False)
-            frame["ghost"] = ghost
-            frame["target_tip"] = _round(feed.target_tip)
-            frame["wanted_tip"] = _round(feed.wanted_tip)
+            target = session.jog.planner.published
+            frame["ghost"] = self.shape(target.cables, with_tendons=False)
+            frame["target_tip"] = _round(target.position)
+            frame["wanted_tip"] = _round(session.jog.planner.wanted_position)
         return frame
 
     def _session_view(self) -> dict:
@@ -514,7 +433,7 @@ class RobotBackend:
                 "actuator": self.jog.actuator, "steps": dict(self.jog.steps), "speed": self.jog.speed,
                 "messages": [], "error": None}
         if session is not None:
-            view["messages"] = list(session.feed.messages)
+            view["messages"] = list(session.command.messages)
             view["error"] = session.error
         return view
 
@@ -545,14 +464,16 @@ class RobotBackend:
             session.stop()
             self.session = None
 
-    def estop(self) -> list[str]:  # RE-POINT: session.estop()
+    def estop(self) -> list[str]:
         """Outputs off on every controller at once (an unacknowledged ESTOP to all first), then the
         jog session ends. Returns the problems (a controller that did not confirm); never raises."""
         problems = self.link.stop_all(estop=True)
         session = self.session
         if session is not None:
             session.estopped = True
-            session.streamer.stop_event.set()
+            if session.streamer is not None:
+                session.streamer.stop_event.set()
+            session.command.request_quit()
         return problems
 
     def arm(self) -> str:
@@ -566,8 +487,6 @@ class RobotBackend:
                 raise MotionError("cannot arm: " + "; ".join(blocking))
             measured = self._robot_session().cables()
             session = JogSession(self, measured)  # builds the IK seed table before arming
-            if any(kind == "not armed" for kind, _ in self._robot_session().blockers()):
-                self.link.arm()
             self.session = session
             session.start()
             return "armed: holding the pose; jog or move"
@@ -606,13 +525,16 @@ class RobotBackend:
         return session
 
     def jog_settings(self, mode: str | None = None, step: float | None = None, speed: float | None = None,
-                     actuator: int | None = None) -> dict:  # RE-POINT: JogCommand.set_mode / speed
+                     actuator: int | None = None) -> dict:
         """Change the jog mode, the step of the current mode (m or rad), the speed (fraction of the
         rated actuator speed) or the actuator of actuator mode."""
         with self._lock:
             if mode is not None:
                 if mode not in MODES:
                     raise UsageError(f"jog mode {mode!r}: one of {', '.join(MODES)}")
+                if mode == "tilt" and self.model.segment_count < 2:
+                    raise UsageError("tilt turns the tip with its position held, which needs 2 segments or "
+                                     "more: a 1-segment robot turns its tip only by moving it (translate)")
                 self.jog.mode = mode
             if step is not None:
                 low, high = STEP_LIMITS[self.jog.mode]
@@ -630,69 +552,45 @@ class RobotBackend:
                 self.jog.actuator = actuator
             session = self.session
             if session is not None and session.active:
-                steps, speed_now = dict(self.jog.steps), self.jog.speed
-
-                def apply(feed=session.feed):
-                    feed.step = steps["translate"]
-                    feed.speed_scale = speed_now
-                session.post(apply)
+                session.apply(self.jog)
             return self._session_view()
 
-    def jog_step(self, axis: str) -> str:  # RE-POINT: JogCommand.press(axis)
-        """One step of the current mode toward axis (+x..-z; tilt: +x/-x/+y/-y; actuator: +/-)."""
+    def jog_step(self, axis: str) -> str:
+        """One step of the current mode toward axis (+x..-z; tilt: +x/-x/+y/-y; actuator: +/-): a
+        click is a press and a release, which the jog turns into one step."""
         if axis not in AXES and axis not in ("+", "-"):
             raise UsageError(f"jog axis {axis!r}: one of {', '.join(AXES)}")
         session = self._session()
         mode, step = self.jog.mode, self.jog.steps[self.jog.mode]
-        feed = session.feed
+        if mode == "translate" and axis not in AXES:
+            raise UsageError("translate needs an axis +x..-z")
+        if mode == "tilt" and axis not in AXES[:4]:
+            raise UsageError("tilt needs an axis +x, -x, +y or -y")
+        if mode == "actuator":
+            # The page's buttons say what the cable does ("+" longer); the jog's "+" pulls.
+            axis = "-" if axis.startswith("+") else "+"
+        session.command.hold(axis)
+        session.command.release()
         if mode == "translate":
-            if axis not in AXES:
-                raise UsageError("translate needs an axis +x..-z")
-            session.post(lambda: feed.step_toward(axis))
             return f"step {axis} {step * 1000:.1f} mm"
         if mode == "actuator":
-            actuator, sign = self.jog.actuator, (1.0 if axis.startswith("+") else -1.0)
-
-            def one_actuator():
-                goal = feed.cable_base()
-                goal[actuator] += sign * step
-                feed.go_cables(goal, f"actuator {actuator} {'+' if sign > 0 else '-'}{step * 1000:.2f} mm")
-            session.post(one_actuator)
-            return f"actuator {actuator} {axis}{step * 1000:.2f} mm"
-        if axis not in AXES[:4]:
-            raise UsageError("tilt needs an axis +x, -x, +y or -y")
-        du, dv = {"+x": (step, 0.0), "-x": (-step, 0.0), "+y": (0.0, step), "-y": (0.0, -step)}[axis]
-
-        def tilt():
-            bends = bends_from_cables(self.robot, list(map(float, feed.cable_base())))
-            last, seg = bends[-1], self.robot.segments[-1]
-            u, v = last.u + du, last.v + dv
-            theta_max = seg.max_curvature * last.s
-            if math.hypot(u, v) > theta_max:  # at the curvature limit: stay on it
-                scale = theta_max / math.hypot(u, v)
-                u, v = u * scale, v * scale
-            bends[-1] = Bend(u, v, last.s)
-            feed.go_cables(np.array(cable_lengths(self.robot, bends)),
-                           f"tilt {axis} {math.degrees(step):.1f} deg")
-        session.post(tilt)
+            return f"actuator {self.jog.actuator} {axis}{step * 1000:.2f} mm"
         return f"tilt {axis} {math.degrees(step):.1f} deg"
 
     def straight(self) -> str:
-        session = self._session()
-        session.post(session.feed.go_straight)
+        self._session().command.go_home()
         return "moving to straight"
 
-    def move_to(self, position) -> str:  # RE-POINT: session.move(position=...)
-        """Move the tip to a point in the base frame (m) along a straight line, as a jog target."""
+    def move_to(self, position) -> str:
+        """Move the tip to a point in the base frame (m) as a jog target: within the actuators'
+        speed, acceleration and jerk, the nearest reachable point when it is within 2 mm."""
         try:
             target = np.array([float(v) for v in position], dtype=float)
         except (TypeError, ValueError):
             raise UsageError(f"position {position!r}: expected 3 numbers x, y, z in m") from None
         if target.shape != (3,) or not np.all(np.isfinite(target)):
             raise UsageError(f"position {position!r}: expected 3 finite numbers x, y, z in m")
-        session = self._session()
-        feed = session.feed
-        session.post(lambda: feed.go_to(target))
+        self._session().command.go_to(target)
         return "moving"
 
     # -- parameters -------------------------------------------------------------------------------------
@@ -703,7 +601,7 @@ class RobotBackend:
         raise UsageError(f"no controller {index} (there are: "
                          f"{', '.join(str(c.index) for c in self.link.controllers)})")
 
-    def params_list(self, controller: int) -> list[dict]:  # RE-POINT: session.params(segment)
+    def params_list(self, controller: int) -> list[dict]:
         target = self._controller(controller)
         with self._param_lock:
             values = target.params.list()
@@ -727,7 +625,7 @@ class RobotBackend:
         return f"{target.name}: parameters stored in flash"
 
     # -- recordings -------------------------------------------------------------------------------------
-    def record_start(self) -> str:  # RE-POINT: session.record
+    def record_start(self) -> str:
         with self._lock:
             if self.recording is not None:
                 raise UsageError(f"already recording to {self.recording.path}")
