@@ -80,12 +80,14 @@ def register(subparsers) -> None:
                     help="what is met exactly when position and direction cannot both be (e.g. 2 "
                          "inextensible segments have 4 DOF for 5 constraints); the other is met as "
                          "closely as the robot allows (default position)")
+    # Millimetres and degrees, as `tdcr move` takes them.
     ik.add_argument(
-        "--tolerance", type=float, default=DEFAULT_TOLERANCE, metavar="M",
-        help=f"position tolerance for reachable (default {DEFAULT_TOLERANCE:g} m)",
+        "--tolerance", type=float, default=DEFAULT_TOLERANCE * 1e3, metavar="MM",
+        help=f"position tolerance for reachable (default {DEFAULT_TOLERANCE * 1e3:g} mm)",
     )
-    ik.add_argument("--angle-tolerance", type=float, default=DEFAULT_ANGLE_TOLERANCE, metavar="RAD",
-                    help=f"direction / orientation tolerance for reachable (default {DEFAULT_ANGLE_TOLERANCE:g} rad)")
+    ik.add_argument("--angle-tolerance", type=float, default=math.degrees(DEFAULT_ANGLE_TOLERANCE), metavar="DEG",
+                    help=f"direction / orientation tolerance for reachable (default "
+                         f"{math.degrees(DEFAULT_ANGLE_TOLERANCE):.2g} deg)")
     ik.add_argument("--json", action="store_true", help="machine-readable output")
     ik.set_defaults(func=run_ik)
 
@@ -238,7 +240,8 @@ def run_ik(args: argparse.Namespace) -> int:
         if not (value > 0 and math.isfinite(value)):
             raise UsageError(f"{option} {value}: expected a value > 0")
     result = IKSolver(robot).solve_pose(position, direction, rotation, exact=args.exact,
-                                        tolerance=args.tolerance, angle_tolerance=args.angle_tolerance)
+                                        tolerance=args.tolerance / 1e3,
+                                        angle_tolerance=math.radians(args.angle_tolerance))
     report = pose_report(robot, result.bends)
     target = {"position": position,
               "direction": None if direction is None else [c / math.hypot(*direction) for c in direction],
