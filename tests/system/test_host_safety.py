@@ -96,28 +96,46 @@ def _wait_armed_and_moving(link) -> None:
     time.sleep(0.5)
 
 
+def _armed_then_disarmed_without_fault() -> str:
+    """The board's own log says it was armed, then disarmed, and never faulted or e-stopped."""
+    log = "".join(p.read_text() for p in sim.state_dir().glob("controller*.log"))
+    armed = log.rfind("] armed")
+    assert armed >= 0 and "] disarmed" in log[armed:], log
+    assert "FAULT" not in log[armed:] and "e-stop" not in log[armed:].lower(), log
+    return log
+
+
 @pytest.mark.parametrize("how", ["closed stdout", "SIGHUP", "SIGTERM"])
 def test_a_move_stopped_from_outside_disarms_and_the_plant_stops(homed_prototype, how):
     with connect(homed_prototype) as link:
         if how == "closed stdout":
-            # `tdcr move ... | head -1`: the reader leaves after the first line.
+            # `tdcr move ... | head -2`: the reader leaves after the plan line and the first
+            # progress line; the next line finds the pipe closed, mid-motion.
             move = subprocess.Popen(f"{sys.executable} -m tdcr move --position -0.0334,0,0.2166 --tolerance 2 "
-                                    f"--arm | head -1", shell=True, stdout=subprocess.PIPE,
+                                    f"--arm | head -2", shell=True, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True, env=dict(os.environ))
-            _wait_armed_and_moving(link)
         else:
             move = _start("move", "--position", "-0.0334,0,0.2166", "--tolerance", "2", "--arm")
             _wait_armed_and_moving(link)
             move.send_signal(signal.SIGHUP if how == "SIGHUP" else signal.SIGTERM)
-        _, err = move.communicate(timeout=30)
+        out, err = move.communicate(timeout=60)
         wait_for(lambda: _states(link) == {"DISARMED"}, 5.0, "DISARMED after the stop")
         assert not any(link.fault_flags(c) for c in link.controllers), err  # disarmed, not faulted
-        assert "disarmed" in err, err
+        assert "disarmed" in err, (out, err)
+        _armed_then_disarmed_without_fault()
         stopped_us = _newest_us(link)
         end_us = stopped_us + 300_000
         wait_for(lambda: _newest_us(link) >= end_us, 5.0, "telemetry 0.3 s on")
     log = sim.plant_log(homed_prototype.controllers[0], covering_us=end_us).between(stopped_us)
     assert float(np.abs(log.output_mm - log.output_mm[0]).max()) < 0.01
+    if how == "closed stdout":
+        # It stopped mid-motion: the tip is short of the target, well before the end.
+        with connect(homed_prototype) as link:
+            from tdcr.motion import KinematicModel
+            from tdcr.robot import load_robot
+            model = KinematicModel(load_robot("prototype"), link.segments)
+            cables = np.asarray(link.telemetry.newest_cable_states()[0].length[:3])
+            assert np.linalg.norm(model.tip_from_cables(cables) - [-0.0334, 0, 0.2166]) > 0.005
 
 
 @pytest.mark.parametrize("pull", ["retract", "extend"])
