@@ -127,7 +127,9 @@ def test_move_by_direction_arc_cables_and_one_actuator(fake, capsys):
     assert tdcr(fake, "move", "--robot", "prototype", "--actuator", "2", "--to", "80", "--arm") == 0, \
         capsys.readouterr().err
     final = _final_cables(fake)
-    assert final[1] == pytest.approx(0.22 + 0.075 - 0.080, abs=SETTLED)
+    # 80 mm from the retracted stop, 5 mm past home_position: with cable_pull "retract" the
+    # cable is 5 mm longer than straight (docs/robot.md, "Actuator position").
+    assert final[1] == pytest.approx(0.22 + (0.080 - 0.075), abs=SETTLED)
     np.testing.assert_allclose(final[[0, 2]], lengths[[0, 2]], atol=SETTLED)
     assert fake.state == DISARMED and not fake.faults
 
@@ -162,7 +164,7 @@ def _interrupt(*_args, **_kwargs):
 
 
 @pytest.mark.parametrize("where", ["tdcr.motion.Streamer.check_ready",  # waiting to see ARMED
-                                   "tdcr.cli.robot._ProgressPrinter.__init__"])  # before streaming
+                                   "tdcr.motion.Streamer.__init__"])  # armed, before streaming
 def test_ctrl_c_after_arming_but_before_streaming_disarms(fake, capsys, monkeypatch, where):
     # Armed controllers without setpoints hold for ARM_IDLE_MS (30 s): a Ctrl-C between the arm
     # and the first setpoint must disarm them like one during the motion does.
@@ -178,7 +180,7 @@ def test_ctrl_c_after_arming_but_before_streaming_disarms(fake, capsys, monkeypa
 def test_ctrl_c_in_a_command_that_never_armed_leaves_the_state_alone(fake, capsys, monkeypatch):
     # Another `tdcr` may be driving the robot: `tdcr status` interrupted must not disarm it.
     assert tdcr(fake, "home") == 0 and tdcr(fake, "arm") == 0
-    monkeypatch.setattr("tdcr.cli.robot._request_controller_status", _interrupt)
+    monkeypatch.setattr("tdcr.session.Session._request_controller_status", _interrupt)
     assert tdcr(fake, "status") == 130
     assert "interrupted" in capsys.readouterr().err
     assert fake.state == ARMED
@@ -201,9 +203,12 @@ def test_status_lists_state_faults_cables_and_tip(fake, capsys):
     out = capsys.readouterr().out
     assert "controller 0 (segment 0) on udpout:127.0.0.1" in out
     assert "DISARMED, faults: NOT_HOMED" in out and "220.00 220.00 220.00 mm" in out
-    assert "tip +0.0000 +0.0000 +0.2200 m" in out
+    # Before homing the cable lengths mean nothing: no tip from them.
+    assert "tip unknown: controller 0 (segment 0) not homed" in out and "tip +" not in out
     # The fake reports ticks of 20 us on average, 50 us at most, in a 1 ms period.
     assert "loop: tick avg 20 us, max 50 us of 1000 us; setpoints 0 accepted, 0 rejected" in out
+    assert tdcr(fake, "home") == 0 and tdcr(fake, "status", "--robot", "prototype") == 0
+    assert "tip +0.0000 +0.0000 +0.2200 m" in capsys.readouterr().out
 
 
 def test_status_json_carries_the_loop_health(fake, capsys):
@@ -298,6 +303,14 @@ def _jog_session(fake, monkeypatch, capsys):
     # It really moved: the last setpoints bend the segment toward +x.
     final = fake.setpoints[-1][2]
     assert final[1] > final[0]  # the tendon at 90 deg is not the one shortened for +x
+
+
+def test_home_by_current_pose_needs_the_users_word_off_the_sim(fake, capsys):
+    # Declaring an unknown pose home mis-homes any robot that is not straight at home_position.
+    assert tdcr(fake, "home", "--method", "current") == 2
+    assert "--yes" in capsys.readouterr().err and fake.state != ARMED
+    assert tdcr(fake, "home", "--method", "current", "--yes") == 0
+    assert "homed" in capsys.readouterr().out
 
 
 def test_the_jog_library_is_driven_by_buttons_without_a_terminal(fake):

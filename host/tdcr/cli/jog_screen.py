@@ -156,7 +156,7 @@ def run_keys(session: JogSession, fd: int, out: TextIO) -> tuple[TerminalKeys, J
 
 def add_jog_options(parser) -> None:
     """The jog's own options (speeds, steps, key timing); the stream options (the jog's short
-    lead, tdcr.cli.robot.JOG_LEAD_S) come with the parser."""
+    lead, tdcr.session.JOG_LEAD_S) come with the parser."""
     defaults = JogSettings()
     parser.add_argument("--speed", type=float, default=defaults.speed * 1000, metavar="MM/S",
                         help=f"tip speed while a key is held (default {defaults.speed * 1000:g} mm/s; "
@@ -201,21 +201,25 @@ def jog_settings(args) -> JogSettings:
         raise UsageError(f"{exc} (--release must be below --repeat-gap)") from None
 
 
-def run_jog_session(model, streamer, start_cables, settings: JogSettings, speed_scale: float, fd: int,
-                    out: TextIO, controllers=lambda: [], on_progress=None) -> JogSession:
-    """A jog with this terminal: the key thread, the planner, the stream until a quit key."""
-    session = JogSession(model, start_cables, tick=1.0 / streamer.rate_hz, time_scale=streamer.time_scale(),
-                         settings=settings, speed_scale=speed_scale, controllers=controllers)
+def run_jog_session(robot, settings: JogSettings, stream, fd: int, out: TextIO, arm: bool = False,
+                    record=None) -> JogSession:
+    """A jog with this terminal on a tdcr.session robot: the key thread, the planner, and the
+    stream (armed and disarmed by the session) until a quit key. The terminal is restored
+    whatever ends it."""
+    from tdcr.motion.jog import controller_lines
+    jog = JogSession(robot.model, robot.cables(), tick=1.0 / stream.rate, time_scale=robot.time_scale(),
+                     settings=settings, speed_scale=stream.speed_scale,
+                     controllers=lambda: controller_lines(robot.link))
     keys = screen = None
     try:
-        keys, screen = run_keys(session, fd, out)
-        session.start()
-        streamer.stream(session.feed, on_progress=on_progress)
+        keys, screen = run_keys(jog, fd, out)
+        jog.start()
+        robot.stream(jog.feed, arm=arm, record=record, settings=stream)
     finally:
-        session.close()
+        jog.close()
         if keys is not None:
             keys.close()
         if screen is not None:
             screen.stop()
     screen.draw(force=True)
-    return session
+    return jog

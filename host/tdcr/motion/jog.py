@@ -63,6 +63,9 @@ EXTRAPOLATE_MAX = 0.1
 # Plan the wanted motion at most at this share of the actuators' limit: the generator keeps the
 # rest to catch up after a change, so the tip speed follows the jog speed instead of lagging.
 FOLLOW_SHARE = 0.8
+# go_to accepts the nearest reachable tip this far from the point asked for (a 1-segment robot
+# reaches only a curved surface).
+GOTO_TOLERANCE = 0.002  # m
 
 
 @dataclass(frozen=True)
@@ -107,6 +110,7 @@ class CommandSnapshot:
     generation: int  # changes whenever the mode, a request or the motion's start changes
     home: bool
     stop: bool
+    goto: tuple | None = None  # a tip position to go to (a dashboard's move-to-point), m
 
 
 class JogCommand:
@@ -125,6 +129,7 @@ class JogCommand:
         self._generation = 0
         self._home = False
         self._stop = False
+        self._goto: tuple | None = None
         self.quit = False
         self.key_times: collections.deque = collections.deque(maxlen=64)  # (host s, generation)
         self.messages: collections.deque[str] = collections.deque(["ready"], maxlen=MESSAGES_KEPT)
@@ -236,6 +241,28 @@ class JogCommand:
             self._lock.notify_all()
         self.say("moving to straight")
 
+    def go_to(self, position) -> None:
+        """Head for a tip position (m, base frame): the planner solves it near the present shape
+        and the feed gets there within the actuators' speed, acceleration and jerk."""
+        target = tuple(float(v) for v in position)
+        if len(target) != 3 or not all(math.isfinite(v) for v in target):
+            raise MotionError(f"go to {position!r}: expected 3 finite coordinates in m")
+        with self._lock:
+            self._goto = target
+            self._motion = None
+            self._generation += 1
+            self._lock.notify_all()
+
+    def set_actuator(self, index: int) -> None:
+        """The actuator that actuator mode moves (0-based)."""
+        if not 0 <= index < self.actuators:
+            raise MotionError(f"actuator {index}: the robot has actuators 0..{self.actuators - 1}")
+        with self._lock:
+            self._actuator = index
+            self._motion = None
+            self._generation += 1
+            self._lock.notify_all()
+
     def stop(self) -> None:
         with self._lock:
             self._stop = True
@@ -258,8 +285,9 @@ class JogCommand:
     def snapshot(self) -> CommandSnapshot:
         with self._lock:
             snap = CommandSnapshot(self._mode, self._actuator, self._motion, self._speed_factor, self._generation,
-                                   self._home, self._stop)
+                                   self._home, self._stop, self._goto)
             self._home = self._stop = False
+            self._goto = None
             return snap
 
     def consume(self, motion: Motion, amount: float, now: float) -> bool:
@@ -431,6 +459,17 @@ class JogPlanner:
             self.q = flatten(home_bends(self.model.robot))
             self.cables = np.array(self.solver.model.cables(self.q))
             self._set_wanted_from_q()
+            self._publish(np.zeros(len(self.cables)), now, snap.generation)
+            return
+        if snap.goto is not None:
+            outcome = self.model.solve(np.array(snap.goto), near_cables=self.cables)
+            if not outcome.reachable and outcome.error > GOTO_TOLERANCE:
+                self.command.say(outcome.reason(snap.goto))
+            else:
+                self.cables = outcome.cables.copy()
+                self.q = self._joints(self.cables)
+                self._set_wanted_from_q()
+                self.command.say("moving to (" + ", ".join(f"{v:.4f}" for v in self.position) + ") m")
             self._publish(np.zeros(len(self.cables)), now, snap.generation)
             return
         motion = snap.motion

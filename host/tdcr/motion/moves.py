@@ -159,7 +159,9 @@ def actuator_move(model: KinematicModel, start_cables: Sequence[float], actuator
                   speed_scale: float = 1.0, profile: Profile | None = None) -> Trajectory:
     """One actuator to a position along its stroke (m, 0..stroke), the others held (bring-up).
 
-    Position and cable length are tied as in docs/robot.md: l = l_home - (x - home_position)."""
+    Position and cable length are tied as in docs/robot.md ("Actuator position"): x is the
+    extension from the retracted end stop, l = l_home + sign * (x - home_position) with the sign
+    of the controller's cable_pull."""
     if not 0 <= actuator < model.actuator_count:
         raise MotionError(f"actuator {actuator + 1} does not exist: the robot has actuators 1..{model.actuator_count}")
     stroke = model.robot.actuator.stroke
@@ -167,7 +169,7 @@ def actuator_move(model: KinematicModel, start_cables: Sequence[float], actuator
         raise MotionError(f"actuator position {position * 1000:g} mm is outside its stroke 0..{stroke * 1000:g} mm")
     limits = model.solver.limits
     goal = np.asarray(start_cables, dtype=float).copy()
-    goal[actuator] = limits.straight[actuator] + model.robot.actuator.home_position - position
+    goal[actuator] = limits.straight[actuator] + limits.direction[actuator] * (position - model.robot.actuator.home_position)
     problem = model.limit_problem(goal)
     if problem:
         raise MotionError(problem)
