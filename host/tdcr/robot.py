@@ -90,6 +90,26 @@ class Calibration:
 
 
 @dataclass(frozen=True)
+class Plant:
+    """The sim's hidden truth ([plant], docs/robot.md): the robot as it really is, which only
+    `tdcr sim` uses (its actuators and its simulated tracker, tdcr/sim_tracker.py) and a
+    calibration should find. Every other command ignores it.
+    """
+
+    segments: tuple[Segment, ...]  # the real geometry (the nominal [[segments]] where not given)
+    calibration: Calibration  # the real offsets, stretch, stiffness, tracker frame and marker
+    tracker_noise: float = 0.0003  # m, standard deviation per axis of the simulated tracker
+    backlash: float = 0.0  # m, actuator backlash (the sim's --backlash)
+    deadband: float | None = None  # static friction: |duty| below which a motor does not turn; None = the sim's
+    encoder_noise: float = 0.0  # encoder count jitter, counts peak to peak (the sim's --noise)
+
+    def robot(self, nominal: "Robot") -> "Robot":
+        """The robot as the plant really is: a calibrated robot whose calibration is the truth."""
+        return replace(nominal, segments=self.segments, calibration=self.calibration,
+                       nominal=nominal.nominal_segments, plant=None)
+
+
+@dataclass(frozen=True)
 class Robot:
     """A serial chain of segments, base to tip, and the actuator model pulling their cables."""
 
@@ -103,6 +123,7 @@ class Robot:
     # and what the cables' home lengths are measured from. None = the same as segments.
     nominal: tuple[Segment, ...] | None = None
     tendon_diameter: float | None = None  # m, the cables'; None: not given (holes >= 1 mm apart)
+    plant: Plant | None = None  # the sim's hidden truth ([plant]); only `tdcr sim` reads it
 
     @property
     def nominal_segments(self) -> tuple[Segment, ...]:
@@ -262,6 +283,7 @@ _TOP_KEYS: dict[str, tuple[bool, str]] = {
     "calibration": (False, "a table [calibration] written by `tdcr calibrate fit`"),
     "tendon_diameter": (False, "the cables' diameter > 0 in m (tendon holes are then kept 2 diameters "
                                "apart, centre to centre)"),
+    "plant": (False, "a table [plant]: the sim's hidden truth"),
 }
 
 _ACTUATOR_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
@@ -338,6 +360,34 @@ _CALIBRATED_SEGMENT_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
     "tendon_offsets": (False, _numbers),
     "tendon_stretch": (False, _non_negative("a stretch ratio >= 0 (0 = inextensible cables)")),
     "bending_stiffness": (False, _positive("a bending stiffness > 0 relative to segment 0")),
+}
+
+def _fraction(value: Any) -> float:
+    number = _number(value, "a fraction of full duty in [0, 0.9]")
+    if not 0 <= number <= 0.9:
+        raise _Bad("a fraction of full duty in [0, 0.9]")
+    return number
+
+
+def _at_most(limit: float, what: str) -> Callable[[Any], float]:
+    def parse(value: Any) -> float:
+        number = _non_negative(what)(value)
+        if number > limit:
+            raise _Bad(what)
+        return number
+
+    return parse
+
+
+# [plant]: the truth [calibration] describes, plus what only a sim has (its tracker's noise, the
+# actuators' imperfections); the limits are the sim firmware's own (tdcr-sim --help).
+_PLANT_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
+    **{key: spec for key, spec in _CALIBRATION_KEYS.items() if key not in ("model", "segments")},
+    "tracker_noise": (False, _at_most(0.01, "a standard deviation in m, 0 to 0.01")),
+    "backlash": (False, _at_most(0.01, "a backlash in m, 0 to 0.01")),
+    "deadband": (False, _fraction),
+    "encoder_noise": (False, _at_most(100.0, "encoder count jitter, 0 to 100 counts peak to peak")),
+    "segments": (False, lambda v: v),  # checked table by table, like [[calibration.segments]]
 }
 
 DEFAULT_TENDON_ANGLES_DEG = (90.0, 210.0, 330.0)  # design.md section 2, the seed's Eq. 7
@@ -476,30 +526,33 @@ class _Reader:
                             f"{', '.join(map(str, missing))})", "incomplete [[controllers]]")
         return configs
 
-    def calibration(self, data: Any, segments: tuple[Segment, ...], actuator: Actuator
-                    ) -> tuple[tuple[Segment, ...], Calibration]:
-        """The calibrated segments (geometry replaced) and the rest of [calibration]."""
+    def calibration(self, data: Any, segments: tuple[Segment, ...], actuator: Actuator,
+                    name: str = "calibration", keys: dict = _CALIBRATION_KEYS
+                    ) -> tuple[tuple[Segment, ...], Calibration, dict[str, Any]]:
+        """The calibrated segments (geometry replaced), the rest of [calibration] and its values
+        as parsed; name and keys: another table of the same form ([plant])."""
         if not isinstance(data, dict):
-            raise self.fail("", "calibration", _TOP_KEYS["calibration"][1], data)
-        values = self.table(data, _CALIBRATION_KEYS, "[calibration] ")
-        tables = values["segments"]
+            raise self.fail("", name, _TOP_KEYS[name][1], data)
+        values = self.table(data, keys, f"[{name}] ")
+        tables = values.get("segments", [{} for _ in segments])
         if not isinstance(tables, list) or len(tables) != len(segments):
-            raise self.fail("[calibration] ", "segments",
-                            f"{len(segments)} [[calibration.segments]] tables, one per [[segments]] (a "
-                            f"calibration of another chain does not apply: fit it again)",
+            again = ("a calibration of another chain does not apply: fit it again" if name == "calibration"
+                     else "a plant of another chain does not apply")
+            raise self.fail(f"[{name}] ", "segments",
+                            f"{len(segments)} [[{name}.segments]] tables, one per [[segments]] ({again})",
                             f"{len(tables) if isinstance(tables, list) else tables}")
         calibrated, offsets, stretch, stiffness = [], [], [], []
         for k, (table, seg) in enumerate(zip(tables, segments)):
-            where = f"[[calibration.segments]] {k + 1}, "
+            where = f"[[{name}.segments]] {k + 1}, "
             if not isinstance(table, dict):
-                raise self.fail("[calibration] ", "segments", "an array of tables [[calibration.segments]]", table)
+                raise self.fail(f"[{name}] ", "segments", f"an array of tables [[{name}.segments]]", table)
             cal = self.table(table, _CALIBRATED_SEGMENT_KEYS, where)
             if seg.extensible:
                 # The tendon mechanics holds each segment at its length; an extensible one's
                 # length is a joint, which it does not model.
-                raise self.fail("[calibration] ", "segments", "inextensible segments only (calibrating "
-                                f"extensible segments is not supported; [[segments]] {k + 1} is extensible)",
-                                "a calibration of an extensible segment")
+                raise self.fail(f"[{name}] ", "segments", "inextensible segments only (the tendon "
+                                f"mechanics holds each segment at its length; [[segments]] {k + 1} is extensible)",
+                                f"a {name} of an extensible segment")
             length = cal.get("length", seg.length)
             radius = cal.get("tendon_radius", seg.tendon_radius)
             if radius >= 1.0 / seg.max_curvature:
@@ -527,7 +580,16 @@ class _Reader:
             tendon_offsets=tuple(offsets), tendon_stretch=tuple(stretch), bending_stiffness=tuple(stiffness),
             frame_rotation=rotation, frame_translation=values.get("frame_translation", (0.0, 0.0, 0.0)),
             tip_marker=values.get("tip_marker", (0.0, 0.0, 0.0)), model=values.get("model", ""),
-        )
+        ), values
+
+    def plant(self, data: Any, segments: tuple[Segment, ...], actuator: Actuator) -> Plant:
+        real, truth, values = self.calibration(data, segments, actuator, "plant", _PLANT_KEYS)
+        return Plant(segments=real, calibration=replace(truth, model="plant"),
+                     tracker_noise=values.get("tracker_noise", Plant.tracker_noise),
+                     backlash=values.get("backlash", 0.0), deadband=values.get("deadband"),
+                     encoder_noise=values.get("encoder_noise", 0.0))
+
+
 
     def robot(self, data: dict, default_name: str) -> Robot:
         unknown = sorted(set(data) - set(_TOP_KEYS))
@@ -557,7 +619,8 @@ class _Reader:
         actuator = self.actuator(data["actuator"])
         calibrated, calibration = parsed, None
         if "calibration" in data:
-            calibrated, calibration = self.calibration(data["calibration"], parsed, actuator)
+            calibrated, calibration, _ = self.calibration(data["calibration"], parsed, actuator)
+        plant = self.plant(data["plant"], parsed, actuator) if "plant" in data else None
         return Robot(
             name=data.get("name", default_name),
             segments=calibrated,
@@ -567,6 +630,7 @@ class _Reader:
             calibration=calibration,
             nominal=parsed if calibration is not None else None,
             tendon_diameter=diameter,
+            plant=plant,
         )
 
 

@@ -22,6 +22,10 @@ FIRST_PORT = 14561  # one UDP port per controller, counting up; ports in use are
 CAN_CHANNEL = "vcan0"  # the bus simulator serves any channel name; this one reads like Linux's
 CAN_BITRATE = 1_000_000
 SIM_UID_PREFIX = b"TDCRSIM\0"  # hal_unique_id() of the sim port: this + the controller index
+# A robot file with a [plant] logs its plants for the simulated tracker (sim_tracker.py) this
+# often: 200 Hz of robot time, far finer than any tracker rate it is sampled at, and a fifth of
+# the lines of the 1 ms log that `--plant-log` asks for (tests judging single ticks).
+TRACKER_LOG_PERIOD_US = 5000
 
 
 class SimError(TdcrError):
@@ -363,6 +367,10 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
     fresh boards unassigned, for rehearsing the flashing of real ones.
     plant_log=True makes each controller write its plant's true positions (controllerN.plant.csv
     in the state folder, SimController.plant_log; read them with plant_log()).
+
+    A robot with a [plant] (robot.plant, docs/robot.md) gets its actuators' imperfections (backlash,
+    static friction, encoder noise; extra_args given after them win) and a plant log every
+    TRACKER_LOG_PERIOD_US (1 ms with plant_log=True), which the simulated tracker reads.
     """
     if not time_scale > 0:
         raise SimError(f"--time-scale must be > 0, got {time_scale}")
@@ -397,11 +405,12 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
         if fresh and flash.exists():
             flash.unlink()
         log = folder / f"controller{index}.log"
-        truth = folder / f"controller{index}.plant.csv" if plant_log else None
+        truth = folder / f"controller{index}.plant.csv" if plant_log or robot.plant else None
         link = ["--can", f"127.0.0.1:{port}:{sim_bus.channel}"] if sim_bus else ["--port", str(port)]
         args = [str(binary), "--index", str(index), "--actuators", str(actuators),
                 *link, "--time-scale", repr(time_scale), "--seed", str(seed + index),
-                "--flash", str(flash), *(["--plant-log", str(truth)] if truth else []), *extra_args]
+                "--flash", str(flash), *(["--plant-log", str(truth)] if truth else []),
+                *plant_arguments(robot.plant, plant_log), *extra_args]
         with open(log, "wb") as log_file:
             proc = subprocess.Popen(args, stdout=log_file, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True)
@@ -428,6 +437,19 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
             stop()
             raise
     return state
+
+
+def plant_arguments(plant, plant_log: bool = False) -> list[str]:
+    """tdcr-sim options for a robot's [plant]: its actuators' imperfections and the tracker's
+    plant-log period (none without a [plant])."""
+    if plant is None:
+        return []
+    args = ["--backlash", repr(plant.backlash * 1e3), "--noise", repr(plant.encoder_noise)]
+    if plant.deadband is not None:
+        args += ["--deadband", repr(plant.deadband)]
+    if not plant_log:
+        args += ["--plant-log-period", str(TRACKER_LOG_PERIOD_US)]
+    return args
 
 
 def _start_bus(folder: pathlib.Path, time_scale: float, seed: int, drop_rate: float,
