@@ -32,6 +32,29 @@ def register(subparsers) -> None:
     fit.add_argument("--json", action="store_true", help="machine-readable report")
     fit.set_defaults(func=run_fit)
 
+    motion = sub.add_parser("motion", help="write a calibration motion: a play file of cable patterns, "
+                                           "releases included, for `tdcr play --record` under a tracker")
+    motion.add_argument("--robot", required=True, metavar="NOMINAL.toml",
+                        help="the robot file (or built-in name) to play it with; its nominal geometry is used")
+    motion.add_argument("--out", required=True, metavar="MOTION.csv", help="the play file to write")
+    motion.add_argument("--bend", type=float, default=25.0, metavar="DEG",
+                        help="bend of a segment in the bend patterns (default 25); single-tendon pulls bend "
+                             "0.6 of it")
+    motion.add_argument("--families", default=",".join(("pull", "pair", "bend", "combined")), metavar="LIST",
+                        help="pattern families, comma-separated (default pull,pair,bend,combined; "
+                             "docs/calibration.md says what each shows)")
+    motion.add_argument("--directions", type=int, default=6, metavar="N",
+                        help="bend directions per segment (default 6)")
+    motion.add_argument("--combinations", type=int, default=6, metavar="N",
+                        help="random poses bending every segment at once (default 6; robots of 2+ segments)")
+    motion.add_argument("--seed", type=int, default=1, help="seed of the combined poses (default 1)")
+    motion.add_argument("--hold", type=float, default=1.0, metavar="S",
+                        help="seconds (robot clock) to hold each pattern (default 1; longer on a robot "
+                             "that takes time to settle)")
+    motion.add_argument("--speed-scale", type=float, default=1.0, metavar="F",
+                        help="fraction of the actuators' rated speed for the ramps (default 1)")
+    motion.set_defaults(func=run_motion)
+
     evaluate = sub.add_parser("evaluate", help="predict the tip for every row of a data file with a robot file")
     evaluate.add_argument("data", metavar="DATA.csv")
     _data_options(evaluate)
@@ -52,10 +75,23 @@ def _data_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tracker", action="append", metavar="TRACK.csv",
                         help="tracker export (Tracker text export or t,x,y,z CSV) of a tdcr recording in DATA; "
                              "one per recording, in order")
-    parser.add_argument("--time-offset", type=float, metavar="S",
-                        help="recording t + S = tracker t (default: they start together)")
+    parser.add_argument("--time-offset", type=_time_offset, metavar="S|auto",
+                        help="recording t + S = tracker t (default: they start together); auto: found from "
+                             "when the tip and the cables move (a tracker with its own clock, tdcr sim track)")
     parser.add_argument("--tracker-axes", default="x,z", metavar="A,B",
                         help="robot axes of a 2-D Tracker export's x and y (default x,z)")
+
+
+def _time_offset(text: str) -> float | str:
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds or auto, got {text!r}") from None
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected finite seconds or auto, got {text!r}")
+    return value
 
 
 def _load(args, robot):
@@ -112,6 +148,29 @@ def _nominal_errors(robot, dataset) -> np.ndarray | None:
         return None
     rotation, translation = kabsch(tips[full], dataset.tips[full])
     return tip_errors(tips @ rotation.T + translation, dataset.tips)
+
+
+def run_motion(args) -> int:
+    from tdcr.calibration import motion
+    from tdcr.robot import load_robot
+    robot = load_robot(args.robot)
+    families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+    patterns = motion.patterns(robot, args.bend, args.directions, args.combinations, families, args.seed)
+    timed = motion.timed(robot, patterns, args.hold, args.speed_scale)
+    command = " ".join(shlex.quote(a) for a in ["tdcr", "calibrate", "motion", "--robot", args.robot, "--out",
+                                                 args.out, "--bend", f"{args.bend:g}", "--families", ",".join(families),
+                                                 "--directions", str(args.directions), "--combinations",
+                                                 str(args.combinations), "--seed", str(args.seed), "--hold",
+                                                 f"{args.hold:g}", "--speed-scale", f"{args.speed_scale:g}"])
+    motion.write(timed, args.out, command)
+    counts = {f: sum(p.label.startswith(f + ":") for p in patterns) for f in families}
+    print(f"{len(patterns)} patterns (" + ", ".join(f"{n} {f}" for f, n in counts.items()) +
+          f"), {timed.duration:.1f} s on the robot's clock, written to {args.out}")
+    if robot.calibration is not None:
+        print(f"note: {args.robot} has a [calibration]; the motion is for its nominal geometry: play it with "
+              f"the nominal file, or the calibrated cable lengths change the pulls")
+    print(f"play it under the tracker: tdcr play {args.out} --arm --record REC.csv")
+    return 0
 
 
 def run_evaluate(args) -> int:
