@@ -30,6 +30,11 @@ _UNITS = {"mm": 1000.0, "m": 1.0}
 # A tracker sample is joined to the recording only if the recording has a row this close in
 # time: cables interpolated across a longer gap (a pause in telemetry) are a guess.
 MAX_JOIN_GAP = 0.25  # s
+# --time-offset auto: both speeds on a grid this fine, smoothed over this long (a tracker's noise
+# differentiated at its own rate would swamp the motion), and a match must correlate this well.
+ALIGN_STEP = 0.02  # s
+ALIGN_SMOOTHING = 0.2  # s
+ALIGN_MIN_CORRELATION = 0.5
 
 
 @dataclass
@@ -158,14 +163,69 @@ def read_ftdcr(path: str | pathlib.Path, actuators: int) -> Dataset:
 
 # --- a tdcr recording joined with a tracker export --------------------------------------------
 
+def _speed(times: np.ndarray, values: np.ndarray, start: float, count: int, smooth: bool) -> np.ndarray:
+    """|d values / dt| on the grid start + ALIGN_STEP * (0..count-1), values interpolated first
+    (each column over its finite samples) and, if smooth, averaged over ALIGN_SMOOTHING."""
+    grid = start + ALIGN_STEP * np.arange(count)
+    columns = []
+    for column in values.T:
+        finite = np.isfinite(column)
+        if finite.sum() >= 2:
+            columns.append(np.interp(grid, times[finite], column[finite]))
+    resampled = np.stack(columns, axis=1)
+    if smooth:
+        # "valid": only full windows. Zero padding ("same") would turn the ends of values far
+        # from 0 (cable lengths, a tracker's coordinates) into the fastest motion of the file.
+        # Both speeds lose the same (width - 1) / 2 steps at their starts, so lags are unchanged.
+        width = max(1, round(ALIGN_SMOOTHING / ALIGN_STEP))
+        kernel = np.ones(width) / width
+        resampled = np.stack([np.convolve(c, kernel, mode="valid") for c in resampled.T], axis=1)
+    return np.linalg.norm(np.diff(resampled, axis=0), axis=1) / ALIGN_STEP
+
+
+def estimate_time_offset(times: np.ndarray, lengths: np.ndarray, track_t: np.ndarray,
+                         track_xyz: np.ndarray) -> tuple[float, float]:
+    """(offset, correlation): the recording t + offset = tracker t at which the tracked tip moves
+    when the recorded cables do, the peak of the cross-correlation of the tip's speed with the
+    cables' speed (a robot's motions and holds are the same events in both clocks), refined to a
+    fraction of ALIGN_STEP by a parabola; correlation is the two speeds' correlation there, over
+    their overlap (1 = they move and rest together)."""
+    from scipy import signal
+    count_r = int((times[-1] - times[0]) / ALIGN_STEP) + 1
+    count_t = int((track_t[-1] - track_t[0]) / ALIGN_STEP) + 1
+    if count_r < 10 or count_t < 10:
+        return 0.0, 0.0
+    a = _speed(times, lengths, times[0], count_r, smooth=True)
+    b = _speed(track_t, track_xyz, track_t[0], count_t, smooth=True)
+    za, zb = a - a.mean(), b - b.mean()
+    c = signal.correlate(zb, za, mode="full", method="fft")
+    lags = signal.correlation_lags(len(zb), len(za), mode="full")
+    k = int(np.argmax(c))
+    shift = float(lags[k])
+    if 0 < k < len(c) - 1:
+        left, mid, right = c[k - 1], c[k], c[k + 1]
+        curvature = left - 2 * mid + right
+        if curvature < 0:
+            shift += 0.5 * (left - right) / curvature
+    lag = int(lags[k])
+    first_a, first_b = max(0, -lag), max(0, lag)
+    n = min(len(a) - first_a, len(b) - first_b)
+    correlation = 0.0
+    if n >= 10:
+        pa, pb = a[first_a:first_a + n], b[first_b:first_b + n]
+        if pa.std() > 0 and pb.std() > 0:
+            correlation = float(np.corrcoef(pa, pb)[0, 1])
+    return float(track_t[0] - times[0] + shift * ALIGN_STEP), correlation
+
+
 def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot: Robot,
-                   time_offset: float | None = None, tracker_axes: str = "x,z") -> Dataset:
+                   time_offset: float | str | None = None, tracker_axes: str = "x,z") -> Dataset:
     """A `tdcr record` CSV and a tracker export of the same motion, joined on the tracker's samples.
 
     time_offset: recording t + offset = tracker t (default: the two start together, as
-    `tdcr validate` assumes). Each tracker sample gets the recording's cable lengths
-    interpolated at its time; samples outside the recording, or farther than MAX_JOIN_GAP from
-    its rows, are dropped.
+    `tdcr validate` assumes); "auto": estimate_time_offset, for a tracker with a clock of its own.
+    Each tracker sample gets the recording's cable lengths interpolated at its time; samples
+    outside the recording, or farther than MAX_JOIN_GAP from its rows, are dropped.
     """
     from tdcr.motion.files import read_table
     from tdcr.motion.validate import load_track
@@ -188,7 +248,18 @@ def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot:
     order = np.argsort(t[keep])
     t, lengths = t[keep][order], lengths[keep][order]
     track = load_track(tracker, tracker_axes=tracker_axes)
-    offset = track.t[0] - t[0] if time_offset is None else time_offset
+    how = ""
+    if time_offset == "auto":
+        offset, correlation = estimate_time_offset(t, lengths, track.t, track.xyz)
+        if correlation < ALIGN_MIN_CORRELATION:
+            raise UsageError(f"{tracker}: cannot line its clock up with {path}'s: the tip's motion and the "
+                             f"cables' correlate at best {correlation:.2f} (at tracker t = t + {offset:.3f} s; "
+                             f"need {ALIGN_MIN_CORRELATION}): is it the same motion? Give --time-offset S")
+        how = f" (tracker t = t + {offset:.3f} s, found by motion, correlation {correlation:.2f})"
+    elif time_offset is None:
+        offset = track.t[0] - t[0]
+    else:
+        offset = float(time_offset)
     recording_time = track.t - offset
     inside = (recording_time >= t[0]) & (recording_time <= t[-1])
     after = np.clip(np.searchsorted(t, recording_time), 1, len(t) - 1)
@@ -202,12 +273,12 @@ def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot:
     home = np.array([tendon.home_length for tendon in tendon_routing(robot)])
     rows = int(inside.sum())
     # A recording names no motions: cross-validation folds such data by file (or time).
-    return Dataset(f"{path} + {tracker}", track.t[inside], home[None, :] - joined, track.xyz[inside],
+    return Dataset(f"{path} + {tracker}{how}", track.t[inside], home[None, :] - joined, track.xyz[inside],
                    [""] * rows, 1.0, [str(path)] * rows)
 
 
 def load(paths: list[str], robot: Robot, trackers: list[str] | None = None,
-         time_offset: float | None = None, tracker_axes: str = "x,z") -> Dataset:
+         time_offset: float | str | None = None, tracker_axes: str = "x,z") -> Dataset:
     """Every data file as one Dataset: ftdcr CSVs as they are; tdcr recordings joined in order
     with the tracker exports (the i-th recording with the i-th tracker file)."""
     if not paths:
