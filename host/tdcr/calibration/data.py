@@ -35,6 +35,12 @@ MAX_JOIN_GAP = 0.25  # s
 ALIGN_STEP = 0.02  # s
 ALIGN_SMOOTHING = 0.2  # s
 ALIGN_MIN_CORRELATION = 0.5
+# --at-rest: a tracker sample counts as quasi-static if no recorded cable moved more than
+# REST_SPAN within REST_WINDOW either side of it (2 encoder counts of the seed's actuators at
+# 20 counts/mm: what a holding controller jitters by). Samples on a ramp carry the two clocks'
+# misalignment times the motion's speed, an error no model of the robot holds.
+REST_WINDOW = 0.25  # s
+REST_SPAN = 0.0001  # m
 
 
 @dataclass
@@ -218,14 +224,33 @@ def estimate_time_offset(times: np.ndarray, lengths: np.ndarray, track_t: np.nda
     return float(track_t[0] - times[0] + shift * ALIGN_STEP), correlation
 
 
+def at_rest(times: np.ndarray, lengths: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(K,) bool: whether every cable stayed within REST_SPAN over at -+ REST_WINDOW (recording
+    rows times, lengths (M, actuators); the window's ends interpolated)."""
+    out = np.zeros(len(at), dtype=bool)
+    first = np.searchsorted(times, at - REST_WINDOW, side="left")
+    last = np.searchsorted(times, at + REST_WINDOW, side="right")
+    for k, (tau, a, b) in enumerate(zip(at, first, last)):
+        if tau - REST_WINDOW < times[0] or tau + REST_WINDOW > times[-1]:
+            continue
+        ends = np.array([[np.interp(edge, times, column) for column in lengths.T]
+                         for edge in (tau - REST_WINDOW, tau + REST_WINDOW)])
+        window = np.concatenate([ends, lengths[a:b]])
+        out[k] = float(np.max(window.max(axis=0) - window.min(axis=0))) <= REST_SPAN
+    return out
+
+
 def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot: Robot,
-                   time_offset: float | str | None = None, tracker_axes: str = "x,z") -> Dataset:
+                   time_offset: float | str | None = None, tracker_axes: str = "x,z",
+                   rest_only: bool = False) -> Dataset:
     """A `tdcr record` CSV and a tracker export of the same motion, joined on the tracker's samples.
 
     time_offset: recording t + offset = tracker t (default: the two start together, as
     `tdcr validate` assumes); "auto": estimate_time_offset, for a tracker with a clock of its own.
     Each tracker sample gets the recording's cable lengths interpolated at its time; samples
-    outside the recording, or farther than MAX_JOIN_GAP from its rows, are dropped.
+    outside the recording, or farther than MAX_JOIN_GAP from its rows, are dropped; with
+    rest_only, also those at which the cables were moving (at_rest), and each hold (a run of
+    samples at rest) becomes one sample, its tracker samples and cable lengths averaged.
     """
     from tdcr.motion.files import read_table
     from tdcr.motion.validate import load_track
@@ -269,18 +294,45 @@ def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot:
         raise UsageError(f"{tracker}: no tracker sample within {path}'s time range "
                          f"{t[0]:.2f} - {t[-1]:.2f} s after the time offset {offset:.3f} s "
                          f"(use --time-offset)")
-    joined = np.stack([np.interp(recording_time[inside], t, lengths[:, i]) for i in range(count)], axis=1)
+    joined = np.stack([np.interp(recording_time, t, lengths[:, i]) for i in range(count)], axis=1)
+    times, tips = track.t, track.xyz
+    if rest_only:
+        inside &= at_rest(t, lengths, recording_time)
+        if not inside.any():
+            raise UsageError(f"{tracker}: no tracker sample of {path} at which every cable was at rest for "
+                             f"{REST_WINDOW:g} s either side (within {REST_SPAN * 1e3:g} mm): drop --at-rest, "
+                             f"or record holds")
+        # One hold is one measurement: the cables' readings through it share one error (the
+        # encoders' resolution, a controller holding a count off), which averaging its tracker
+        # samples does not shrink. Fitted sample by sample, a hold of 40 would count 40 times
+        # and the fit's uncertainty would come out several times too small.
+        holds = np.cumsum(np.diff(np.concatenate([[0], inside.astype(int)])) == 1) * inside
+        ids = np.unique(holds[inside])
+        how += f", {int(inside.sum())} samples at rest in {len(ids)} holds, each averaged"
+        times = np.array([track.t[holds == h].mean() for h in ids])
+        tips = np.array([_nanmean_columns(track.xyz[holds == h]) for h in ids])
+        joined = np.array([joined[holds == h].mean(axis=0) for h in ids])
+        inside = np.ones(len(ids), dtype=bool)
     home = np.array([tendon.home_length for tendon in tendon_routing(robot)])
     rows = int(inside.sum())
     # A recording names no motions: cross-validation folds such data by file (or time).
-    return Dataset(f"{path} + {tracker}{how}", track.t[inside], home[None, :] - joined, track.xyz[inside],
+    return Dataset(f"{path} + {tracker}{how}", times[inside], home[None, :] - joined[inside], tips[inside],
                    [""] * rows, 1.0, [str(path)] * rows)
 
 
+def _nanmean_columns(values: np.ndarray) -> np.ndarray:
+    """Column means over finite entries; NaN for a column with none (an axis the tracker lacks)."""
+    finite = np.isfinite(values)
+    counts = finite.sum(axis=0)
+    sums = np.where(finite, values, 0.0).sum(axis=0)
+    return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
 def load(paths: list[str], robot: Robot, trackers: list[str] | None = None,
-         time_offset: float | str | None = None, tracker_axes: str = "x,z") -> Dataset:
+         time_offset: float | str | None = None, tracker_axes: str = "x,z", rest_only: bool = False) -> Dataset:
     """Every data file as one Dataset: ftdcr CSVs as they are; tdcr recordings joined in order
-    with the tracker exports (the i-th recording with the i-th tracker file)."""
+    with the tracker exports (the i-th recording with the i-th tracker file; rest_only: see
+    read_recording)."""
     if not paths:
         raise UsageError("no data files given")
     trackers = list(trackers or [])
@@ -302,7 +354,7 @@ def load(paths: list[str], robot: Robot, trackers: list[str] | None = None,
     parts = []
     for p in paths:
         if p in recordings:
-            parts.append(read_recording(p, next(pending), robot, time_offset, tracker_axes))
+            parts.append(read_recording(p, next(pending), robot, time_offset, tracker_axes, rest_only))
         else:
             parts.append(read_ftdcr(p, robot.actuator_count))
     return concatenate(parts)

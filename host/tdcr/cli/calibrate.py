@@ -80,6 +80,10 @@ def _data_options(parser: argparse.ArgumentParser) -> None:
                              "when the tip and the cables move (a tracker with its own clock, tdcr sim track)")
     parser.add_argument("--tracker-axes", default="x,z", metavar="A,B",
                         help="robot axes of a 2-D Tracker export's x and y (default x,z)")
+    parser.add_argument("--at-rest", action="store_true",
+                        help="of a tdcr recording, only the tracker samples at which every cable was at rest "
+                             "(within 0.1 mm for 0.25 s either side): the holds of a calibration motion, free "
+                             "of the two clocks' misalignment")
 
 
 def _time_offset(text: str) -> float | str:
@@ -97,7 +101,19 @@ def _time_offset(text: str) -> float | str:
 def _load(args, robot):
     from tdcr.calibration import data
     paths = args.data if isinstance(args.data, list) else [args.data]
-    return data.load(paths, robot, args.tracker, args.time_offset, args.tracker_axes)
+    return data.load(paths, robot, args.tracker, args.time_offset, args.tracker_axes, args.at_rest)
+
+
+def _data_arguments(args) -> list[str]:
+    """The data options as given, for the command line a calibrated file records."""
+    out = []
+    for tracker in args.tracker or []:
+        out += ["--tracker", tracker]
+    if args.time_offset is not None:
+        out += ["--time-offset", str(args.time_offset)]
+    if args.tracker_axes != "x,z":
+        out += ["--tracker-axes", args.tracker_axes]
+    return out + (["--at-rest"] if args.at_rest else [])
 
 
 def run_fit(args) -> int:
@@ -113,8 +129,8 @@ def run_fit(args) -> int:
     else:
         raise UsageError(f"--model {args.model!r}: expected auto or one of {', '.join(model.MODELS)}")
     result = fit.calibrate(robot, dataset, candidates)
-    summary = report.summary(result, _nominal_errors(robot, dataset))
-    command = " ".join(shlex.quote(a) for a in ["tdcr", "calibrate", "fit", *args.data, "--robot", args.robot,
+    summary = report.summary(result, report.nominal_errors(robot, dataset))
+    command = " ".join(shlex.quote(a) for a in ["tdcr", "calibrate", "fit", *args.data, *_data_arguments(args), "--robot", args.robot,
                                                  "--out", args.out, "--model", args.model])
     store.write(args.out, store.calibrated_text(text, result, command))
     if args.plot:
@@ -127,27 +143,6 @@ def run_fit(args) -> int:
         print(line)
     print(f"wrote {args.out}" + (f"; plots in {args.plot}" if args.plot else ""))
     return 0
-
-
-def _nominal_errors(robot, dataset) -> np.ndarray | None:
-    """The uncalibrated model's tip errors (taut cables, the file's geometry), its frame the best
-    rigid fit: the 'before' of the report."""
-    from dataclasses import replace
-
-    from tdcr.calibration.fit import tip_errors
-    from tdcr.calibration.model import kabsch
-    from tdcr.kinematics import bends_from_cables, forward, tendon_routing
-    nominal = replace(robot, segments=robot.nominal_segments, calibration=None, nominal=None)
-    home = np.array([t.home_length for t in tendon_routing(nominal)])
-    try:
-        tips = np.array([forward(bends_from_cables(nominal, list(home - p)))[:3, 3] for p in dataset.pulls])
-    except ValueError:
-        return None
-    full = np.all(np.isfinite(dataset.tips), axis=1)
-    if full.sum() < 3:
-        return None
-    rotation, translation = kabsch(tips[full], dataset.tips[full])
-    return tip_errors(tips @ rotation.T + translation, dataset.tips)
 
 
 def run_motion(args) -> int:
