@@ -63,6 +63,7 @@ class FitResult:
     # index, a unit vector in prior-scaled units, e.g. one segment's three offsets together.
     unseen: list[dict[int, float]] = field(default_factory=list)
     noise: float = 0.0  # m, the residual unit the data showed (robust RMS of the tip error per axis)
+    covariance: np.ndarray | None = None  # posterior covariance of x (sigma is its diagonal's root)
 
     @property
     def spec(self) -> ModelSpec:
@@ -132,8 +133,9 @@ def _unseen(covariance: np.ndarray, priors: np.ndarray) -> list[dict[int, float]
     return out
 
 
-def _uncertainty(result, data_rows: int, priors: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
-    """1-sigma of each parameter, and which ones their prior rather than the data held.
+def _uncertainty(result, data_rows: int, priors: np.ndarray) -> tuple[np.ndarray, np.ndarray, list, np.ndarray]:
+    """1-sigma of each parameter, which ones their prior rather than the data held, the unseen
+    combinations and the covariance.
 
     Posterior covariance (J_d^T J_d / s^2 + diag(1/prior^2))^-1: J_d the loss-weighted data
     rows of the Jacobian at the solution, s^2 their residual variance per degree of freedom (the
@@ -146,9 +148,10 @@ def _uncertainty(result, data_rows: int, priors: np.ndarray) -> tuple[np.ndarray
     try:
         covariance = np.linalg.inv(information)
     except np.linalg.LinAlgError:
-        return np.full(len(priors), np.inf), np.ones(len(priors), dtype=bool), []
+        return (np.full(len(priors), np.inf), np.ones(len(priors), dtype=bool), [],
+                np.diag(np.full(len(priors), np.inf)))
     variance = np.maximum(np.diag(covariance), 0.0)
-    return np.sqrt(variance), variance / priors ** 2 > 0.5, _unseen(covariance, priors)
+    return np.sqrt(variance), variance / priors ** 2 > 0.5, _unseen(covariance, priors), covariance
 
 
 def _robust_loss(data_rows: int):
@@ -223,10 +226,10 @@ def fit(robot: Robot, data: Dataset, spec: ModelSpec, tolerance: float = 1e-10,
             noise = max(noise * ratio, NOISE_FLOOR * robot_length(model.nominal))
             initial = result.x
     x = result.x
-    sigma, prior_bound, unseen = _uncertainty(result, rows, priors)
+    sigma, prior_bound, unseen, covariance = _uncertainty(result, rows, priors)
     errors = tip_errors(model.predict(x, pulls), data.tips)
     return FitResult(model, x, sigma, model.robot(x), errors, time.perf_counter() - started,
-                     evaluations, str(result.message), prior_bound, unseen, noise)
+                     evaluations, str(result.message), prior_bound, unseen, noise, covariance)
 
 
 def folds(data: Dataset) -> list[str]:

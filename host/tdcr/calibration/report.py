@@ -182,3 +182,24 @@ def plot(calibration: Calibration, out: str | pathlib.Path) -> None:
 def evaluation(robot: Robot, errors: np.ndarray) -> dict:
     """`tdcr calibrate evaluate --json`: tip error statistics of a robot file on a data file."""
     return error_stats(errors, robot_length(robot))
+
+
+def nominal_errors(robot: Robot, dataset) -> np.ndarray | None:
+    """The uncalibrated model's tip errors (taut cables, the file's geometry), its frame the best
+    rigid fit: the 'before' of the report."""
+    from dataclasses import replace
+
+    from tdcr.calibration.fit import tip_errors
+    from tdcr.calibration.model import kabsch
+    from tdcr.kinematics import bends_from_cables, forward, tendon_routing
+    nominal = replace(robot, segments=robot.nominal_segments, calibration=None, nominal=None)
+    home = np.array([t.home_length for t in tendon_routing(nominal)])
+    try:
+        tips = np.array([forward(bends_from_cables(nominal, list(home - p)))[:3, 3] for p in dataset.pulls])
+    except ValueError:
+        return None
+    full = np.all(np.isfinite(dataset.tips), axis=1)
+    if full.sum() < 3:
+        return None
+    rotation, translation = kabsch(tips[full], dataset.tips[full])
+    return tip_errors(tips @ rotation.T + translation, dataset.tips)
