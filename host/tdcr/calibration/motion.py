@@ -1,7 +1,9 @@
 """The calibration motion: cable pull patterns under which every calibrated parameter shows in the tip, written as a play file that `tdcr play` runs on any robot, simulated or real.
 
 What each family of patterns makes visible (docs/calibration.md):
-- pull: one tendon pulled, every other cable released so it goes slack. The tip then depends
+- pull: one tendon pulled, every other cable released so it goes slack (given the length the
+  nominal shape needs plus RELEASE of a pull: one across from the bend lengthens by as much
+  as the pulled one shortens). The tip then depends
   on that tendon alone: its own offset (a segment's common offset is invisible whenever all its
   cables are taut) and its radius times (1 + stretch ratio).
 - pair: two tendons of a segment pulled, the third and every other cable released.
@@ -38,8 +40,8 @@ FAMILIES = ("pull", "pair", "bend", "combined")
 DEFAULT_BEND_DEG = 25.0  # the bend of a segment in "bend" patterns; pulls are 0.6 of it
 DEFAULT_HOLD = 1.0  # s at each pattern
 RAMP_SPEED = 0.9  # of the allowed speed: play's own margin is 0.95
-RELEASE = 0.75  # a released cable gives out this much of the pull (its partner lengthens by 0.5)
-PRETENSION = 0.25  # of the pull, added to every cable of a bent segment so none goes slack
+RELEASE = 0.75  # of a tendon's pull: the slack a released cable gets beyond what the nominal shape needs
+PRETENSION = 0.5  # of a pull, added to every taut cable of a bend: none goes slack with stretch ratios up to 0.3
 
 
 @dataclasses.dataclass
@@ -48,6 +50,7 @@ class Pattern:
 
     pulls: np.ndarray
     label: str
+    taut: np.ndarray | None = None  # (actuators,) bool: the cables meant to carry load; None = every one
 
 
 @dataclasses.dataclass
@@ -87,41 +90,49 @@ def patterns(robot: Robot, bend_deg: float = DEFAULT_BEND_DEG, directions: int =
     count = len(routing)
     # A tendon's pull: the pull that alone bends its segment by 0.6 theta.
     pull = np.array([0.6 * theta * t.radius for t in routing])
-    released = -RELEASE * pull
     segment_of = np.array([t.segment for t in routing])
+    angle_of = np.array([t.angle for t in routing])
+    home = np.array(cable_lengths(robot, [Bend(0.0, 0.0, s.length) for s in robot.segments]))
+
+    def bent(bends_: list[Bend], taut: np.ndarray, pretension: float = PRETENSION) -> np.ndarray:
+        """Pulls of the nominal model's cables for these bends, pretensioned where taut, else
+        released: RELEASE of a pull more than the shape's own path needs (a distal cable
+        across from the bend lengthens by as much as the pulled one shortens)."""
+        p = home - np.array(cable_lengths(robot, bends_))
+        return np.where(taut, p + pretension * pull, p - RELEASE * pull)
+
+    def toward(k: int, direction: float, amount: float) -> list[Bend]:
+        bends_ = [Bend(0.0, 0.0, s.length) for s in robot.segments]
+        bends_[k] = Bend(amount * math.cos(direction), amount * math.sin(direction), robot.segments[k].length)
+        return bends_
+
     out: list[Pattern] = []
     if "pull" in families:
         for i in range(count):
-            p = released.copy()
-            p[i] = pull[i]
-            out.append(Pattern(p, f"pull: tendon {i} pulled {pull[i] * 1e3:.1f} mm, every other cable released"))
+            taut = np.arange(count) == i
+            p = bent(toward(int(segment_of[i]), float(angle_of[i]), 0.6 * theta), taut, 0.0)
+            out.append(Pattern(p, f"pull: tendon {i} pulled {p[i] * 1e3:.1f} mm, every other cable released", taut))
     if "pair" in families:
         for k, seg in enumerate(robot.segments):
             own = np.flatnonzero(segment_of == k)
             for a in range(len(own)):
                 i, j = own[a], own[(a + 1) % len(own)]
-                p = released.copy()
-                p[[i, j]] = pull[[i, j]]
-                out.append(Pattern(p, f"pair: tendons {i} and {j} pulled {pull[i] * 1e3:.1f} mm, every other "
-                                      f"cable released"))
-    home = np.array(cable_lengths(robot, [Bend(0.0, 0.0, s.length) for s in robot.segments]))
-
-    def bent(bends_: list[Bend], taut: np.ndarray) -> np.ndarray:
-        """Pulls of the nominal model's cables for these bends, pretensioned where taut, else released."""
-        p = home - np.array(cable_lengths(robot, bends_))
-        return np.where(taut, p + PRETENSION * pull, p - RELEASE * pull)
+                middle = math.atan2(math.sin(angle_of[i]) + math.sin(angle_of[j]),
+                                    math.cos(angle_of[i]) + math.cos(angle_of[j]))
+                taut = np.isin(np.arange(count), [i, j])
+                p = bent(toward(k, middle, 0.6 * theta), taut, 0.0)
+                out.append(Pattern(p, f"pair: tendons {i} and {j} pulled {p[i] * 1e3:.1f} and {p[j] * 1e3:.1f} mm, "
+                                      f"every other cable released", taut))
 
     if "bend" in families and directions > 0:
         for k, seg in enumerate(robot.segments):
             for d in range(directions):
                 phi = 2 * math.pi * d / directions + seg.tendon_angles[0]
-                bends_ = [Bend(0.0, 0.0, s.length) for s in robot.segments]
-                bends_[k] = Bend(theta * math.cos(phi), theta * math.sin(phi), seg.length)
                 # The distal segments' cables are released: those segments hang straight, and
                 # their cables do not hold this one.
-                out.append(Pattern(bent(bends_, segment_of <= k),
+                out.append(Pattern(bent(toward(k, phi, theta), segment_of <= k),
                                    f"bend: segment {k} bent {bend_deg:g} deg toward {math.degrees(phi) % 360:.0f} "
-                                   f"deg, its cables taut"))
+                                   f"deg, its cables taut", segment_of <= k))
     if "combined" in families and combinations > 0 and len(robot.segments) > 1:
         rng = np.random.default_rng(seed)
         for _ in range(combinations):
@@ -132,7 +143,8 @@ def patterns(robot: Robot, bend_deg: float = DEFAULT_BEND_DEG, directions: int =
                 bends_.append(Bend(amount * math.cos(phi), amount * math.sin(phi), seg.length))
                 text.append(f"{math.degrees(amount):.0f} deg toward {math.degrees(phi):.0f}")
             out.append(Pattern(bent(bends_, np.ones(count, dtype=bool)),
-                               "combined: segments bent " + ", ".join(text) + ", every cable taut"))
+                               "combined: segments bent " + ", ".join(text) + ", every cable taut",
+                               np.ones(count, dtype=bool)))
     if not out:
         raise UsageError("no patterns: choose at least one family (and directions or combinations > 0)")
     return out
