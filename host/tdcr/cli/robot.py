@@ -284,7 +284,14 @@ class _ProgressPrinter:
 
 
 class _Recorder:
-    """Rows of a recording from the newest telemetry, at a fixed rate on the robot's clock."""
+    """Rows of a recording from the newest telemetry, at a fixed rate on the robot's clock.
+
+    A row's t is when its cable lengths were measured (the base segment's TDCR_CABLE_STATE
+    time_usec, on the recording's timeline), not when the host got round to writing it: a
+    loaded host writes late, and a row stamped with its writing time puts a moving cable up to
+    a setpoint lead (0.56 s) away from where it was, which a tracker's samples then disagree
+    with (calibrate fit, validate).
+    """
 
     def __init__(self, path, link, model, robot_name: str, rate: float):
         from tdcr.motion.files import RecordingWriter
@@ -296,6 +303,8 @@ class _Recorder:
         self._start_host = time.monotonic()
         import statistics
         self._scale = statistics.median(c.clock.map.rate for c in link.controllers)
+        self._origin_us: float | None = None  # the base controller's clock at t = 0 of the recording
+        self._last_us: int | None = None
 
     def sample(self, robot_time: float | None = None) -> None:
         if robot_time is None:
@@ -315,11 +324,19 @@ class _Recorder:
         except MotionError:
             return  # a sample no arc explains (e.g. before homing): not a pose to record
         first = states[0]
+        if first.time_usec == self._last_us:
+            return  # no new measurement since the last row
+        if self._origin_us is None:
+            base = next((c for c in self.link.controllers if c.component_id == first.component_id), None)
+            now_us = base.clock.map.to_controller_us(time.monotonic()) if base is not None else first.time_usec
+            self._origin_us = now_us - robot_time * 1e6
+        self._last_us = first.time_usec
+        measured_at = (first.time_usec - self._origin_us) / 1e6
         state = max(self.link.state(c) or 0 for c in self.link.controllers)
         faults = 0
         for controller in self.link.controllers:
             faults |= self.link.fault_flags(controller)
-        self.writer.write(robot_time, tip, target, state if first else 0, faults, lengths, setpoints)
+        self.writer.write(measured_at, tip, target, state if first else 0, faults, lengths, setpoints)
 
     def close(self) -> None:
         self.writer.close()
