@@ -11,6 +11,7 @@ import pytest
 
 from tdcr.calibration import data as calibration_data
 from tdcr.calibration import fit as calibration_fit
+from tdcr.calibration import model as calibration_model
 from tdcr.calibration.model import MODELS, predict_tips, rotation_matrix
 from tdcr.errors import UsageError
 from tdcr.kinematics import IKSolver, JointLimits, forward, home_bends
@@ -287,3 +288,79 @@ def test_two_axis_data_fits_on_what_is_measured():
     assert np.all(np.isfinite(result.x)) and np.all(np.isfinite(result.sigma))
     assert result.errors.shape == (300,)
     assert not math.isnan(float(result.errors.mean()))
+
+
+# --- a tracker on its own clock, holds, and a fit judged against a known truth -----------------
+
+def _hold_and_ramp(times, robot):
+    """Pulls of a motion of ramps and 2 s holds between random poses (what `calibrate motion` plays)."""
+    rng = np.random.default_rng(4)
+    knots_t = np.arange(0.0, times[-1] + 4.0, 2.0)
+    poses = rng.uniform(-0.004, 0.004, (len(knots_t) // 2 + 1, robot.actuator_count))
+    poses[0] = 0.0  # from straight, where a robot starts
+    knots = np.repeat(poses, 2, axis=0)[1:len(knots_t) + 1]  # hold, ramp, hold, ...
+    return np.stack([np.interp(times, knots_t, knots[:, i]) for i in range(robot.actuator_count)], axis=1)
+
+
+def test_time_offset_auto_finds_the_trackers_clock_and_at_rest_keeps_one_sample_per_hold(tmp_path):
+    robot = load_robot("prototype")
+    times = np.arange(0.0, 60.0, 0.05)  # the recording: 20 Hz from its own start
+    pulls = _hold_and_ramp(times, robot)
+    recording = write_recording(tmp_path, robot, pulls, times)
+    # The tracker: 30 Hz, its clock 17.31 s ahead, started before the recording, noisy.
+    offset = 17.31
+    track_t = np.arange(10.0, 80.0, 1 / 30)
+    tips = predict_tips(robot, _hold_and_ramp(track_t - offset, robot))
+    tips += np.random.default_rng(5).normal(0.0, 0.0003, tips.shape)
+    tracker = tmp_path / "track.csv"
+    tracker.write_text("t,x,y,z\n" + "".join(f"{t:.4f},{x:.6f},{y:.6f},{z:.6f}\n" for t, (x, y, z) in zip(track_t, tips)))
+    found, correlation = calibration_data.estimate_time_offset(times, pulls, track_t, tips)
+    assert found == pytest.approx(offset, abs=0.02) and correlation > 0.6  # tip and cable speeds: alike, not equal
+    dataset = calibration_data.load([str(recording)], robot, [str(tracker)], "auto")
+    assert "found by motion" in dataset.source
+    assert np.abs(dataset.pulls - _hold_and_ramp(dataset.times - offset, robot)).max() < 2e-5
+    held = calibration_data.load([str(recording)], robot, [str(tracker)], "auto", rest_only=True)
+    # 2 s holds less 0.25 s at either end: one averaged sample each, the tracker's noise averaged down.
+    assert 12 <= len(held) <= 15 and "holds, each averaged" in held.source
+    truth = predict_tips(robot, _hold_and_ramp(held.times - offset, robot))
+    assert np.linalg.norm(held.tips - truth, axis=1).max() < 0.0003
+    # Another motion's tracker export: nothing lines up, and it says so.
+    other = tmp_path / "other.csv"
+    shuffled = tips[np.random.default_rng(6).permutation(len(tips))]
+    other.write_text("t,x,y,z\n" + "".join(f"{t:.4f},{x:.6f},{y:.6f},{z:.6f}\n" for t, (x, y, z) in zip(track_t, shuffled)))
+    with pytest.raises(UsageError, match="cannot line its clock up with .* is it the same motion"):
+        calibration_data.load([str(recording)], robot, [str(other)], "auto")
+    # A recording without holds has nothing at rest.
+    moving = write_recording(tmp_path, robot, 0.003 * np.sin(times)[:, None] * np.ones(3), times)
+    with pytest.raises(UsageError, match="no tracker sample .* at rest"):
+        calibration_data.load([str(moving)], robot, [str(tracker)], 17.31, rest_only=True)
+
+
+def test_recovery_compares_what_the_data_can_see():
+    from tdcr.calibration import recovery
+    truth, x_true, hidden = calibrated(EXTENDED, seed=5, stretch=0.2)
+    dataset = synthetic(hidden, np.random.default_rng(6), 300)
+    result = calibration_fit.fit(EXTENDED, dataset, MODELS["stretch+holes"])
+    quantities = recovery.compare(result, hidden)
+    z = np.array([q.z for q in quantities])
+    assert len(quantities) == 6 + 2 * (2 + 3 + 1) + 6
+    assert np.abs(z).max() < 3.5 and 0.3 < np.sqrt(np.mean(z ** 2)) < 2.0
+    # The turn about the base axis is no quantity: a truth turned so, with its frame turned back,
+    # is the same robot to the tracker and compares the same.
+    turn = math.radians(7.0)
+    turned = dataclasses.replace(
+        hidden, segments=tuple(dataclasses.replace(s, tendon_angles=tuple(a + turn for a in s.tendon_angles))
+                               for s in hidden.segments),
+        calibration=dataclasses.replace(hidden.calibration, frame_rotation=tuple(
+            calibration_model.rotation_vector(rotation_matrix(hidden.calibration.frame_rotation)
+                                              @ rotation_matrix([0.0, 0.0, -turn])))))
+    np.testing.assert_allclose(predict_tips(turned, dataset.pulls), predict_tips(hidden, dataset.pulls), atol=1e-9)
+    again = recovery.compare(result, turned)
+    for a, b in zip(quantities, again):
+        assert b.z == pytest.approx(a.z, abs=1e-3), a.name
+    # And a fit that is off is seen to be: a truth with one offset moved by 10 sigma.
+    shifted = dataclasses.replace(hidden, calibration=dataclasses.replace(
+        hidden.calibration, tendon_offsets=(hidden.calibration.tendon_offsets[0] + 10 * quantities[-6].sigma / 1e3,)
+        + hidden.calibration.tendon_offsets[1:]))
+    off = {q.name: q.z for q in recovery.compare(result, shifted)}
+    assert off["tendon 0 offset"] == pytest.approx(quantities[-6].z - 10, abs=1e-6)

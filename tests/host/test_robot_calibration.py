@@ -150,3 +150,58 @@ def test_chain_list_shows_both_and_editing_the_chain_drops_the_calibration(tmp_p
     assert "removed its [calibration]" in out and "tdcr calibrate fit" in out
     robot = load_robot(path)
     assert robot.calibration is None and len(robot.segments) == 2
+
+
+# --- [plant]: the sim's hidden truth ---------------------------------------------------------------
+
+PLANT = """
+[plant]
+frame_rotation_deg = [0.0, 0.0, 30.0]
+frame_translation = [0.1, 0.0, 0.02]
+tracker_noise = 0.0005
+backlash = 0.0002
+deadband = 0.1
+encoder_noise = 2
+
+[[plant.segments]]
+length = 0.223
+tendon_offsets = [0.002, 0.0, -0.001]
+tendon_stretch = 0.15
+"""
+
+
+def test_plant_is_the_sims_alone_and_is_a_calibration_of_the_nominal_robot():
+    robot = parse_robot(builtin_robot_text("prototype") + PLANT, "plant.toml")
+    nominal = load_robot("prototype")
+    # Every other command sees the file's robot: the plant is what the sim hides.
+    assert robot.segments == nominal.segments and robot.calibration is None
+    plant = robot.plant
+    assert (plant.tracker_noise, plant.backlash, plant.deadband, plant.encoder_noise) == (0.0005, 0.0002, 0.1, 2.0)
+    truth = plant.robot(robot)
+    assert truth.segments[0].length == 0.223 and truth.segments[0].tendon_radius == nominal.segments[0].tendon_radius
+    assert truth.nominal_segments == nominal.segments and truth.plant is None
+    assert truth.calibration.tendon_offsets == (0.002, 0.0, -0.001)
+    assert truth.calibration.tendon_stretch == (0.15,)
+    assert np.degrees(truth.calibration.frame_rotation[2]) == pytest.approx(30.0)
+    # No [[plant.segments]]: the drawing's geometry, only the frame and the sim's imperfections.
+    bare = parse_robot(builtin_robot_text("prototype") + "[plant]\nbacklash = 0.001\n", "plant.toml").plant
+    assert bare.segments == nominal.segments and bare.calibration.tendon_offsets == (0.0, 0.0, 0.0)
+    assert bare.tracker_noise == 0.0003 and bare.deadband is None
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ("tracker_noise = 0.0005", "tracker_noise = 0.02", "[plant] key 'tracker_noise': expected a standard deviation in m, 0 to 0.01, got 0.02"),
+    ("deadband = 0.1", "deadband = 0.95", "a fraction of full duty in [0, 0.9]"),
+    ("backlash = 0.0002", "backlash = -0.001", "a backlash in m, 0 to 0.01"),
+    ("encoder_noise = 2", "encoder_noise = 500", "0 to 100 counts"),
+    ("tendon_stretch = 0.15", "tendon_stretch = -1", "[[plant.segments]] 1, key 'tendon_stretch'"),
+    ("encoder_noise = 2", "model = \"x\"", "[plant] key 'model': expected one of"),
+    ("[[plant.segments]]", "[[plant.segments]]\n[[plant.segments]]", "1 [[plant.segments]] tables, one per [[segments]]"),
+])
+def test_plant_errors_name_the_table_and_key(old, new, expected):
+    text = builtin_robot_text("prototype") + PLANT.replace(old, new)
+    with pytest.raises(RobotFileError) as info:
+        parse_robot(text, "plant.toml")
+    message = str(info.value)
+    assert message.startswith("plant.toml: ") and "plant" in message
+    assert expected in message, message

@@ -5,8 +5,8 @@ tips: the data fixes the tendon angles and the frame's rotation only up to that 
 (the fit's priors pick one, and its per-parameter sigma of an angle is mostly that choice). So
 the comparison first turns the fitted robot by the gauge angle, the mean over all tendons of
 fitted minus true angle, and then compares what does not depend on it: each tendon's angle,
-the frame rotation (as the angle between the true and the turned fitted frame, per axis),
-lengths, radii, stretch, stiffness, offsets, the frame translation and the marker. Sigmas are
+the frame rotation (the turn from the true to the turned fitted frame, about the tracker's
+axes), lengths, radii, stretch, stiffness, offsets, the frame translation and the marker. Sigmas are
 the fit's covariance carried through these same functions (a numerical Jacobian), so the turn
 itself is accounted for.
 """
@@ -58,7 +58,8 @@ def _values(robot: Robot, truth: Robot, spec_terms: tuple[str, ...]) -> list[tup
     # Turning the robot by -gauge about its base z puts its angles in the truth's gauge; the
     # frame then carries Rz(gauge) for the same tips.
     turned = rotation_matrix(cal.frame_rotation) @ rotation_matrix([0.0, 0.0, gauge])
-    error = rotation_vector(rotation_matrix(truth.calibration.frame_rotation).T @ turned)
+    # About the tracker's axes: about the base's, the error would turn with the gauge.
+    error = rotation_vector(turned @ rotation_matrix(truth.calibration.frame_rotation).T)
     out += [(f"frame rotation error {a}", "deg", float(error[i])) for i, a in enumerate("xyz")]
     out += [(f"frame translation {a}", "mm", float(cal.frame_translation[i])) for i, a in enumerate("xyz")]
     first = 0
