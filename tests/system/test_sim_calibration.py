@@ -64,7 +64,9 @@ def test_calibration_recovers_the_hidden_plant(start_sim, tmp_path):
     out = tdcr("calibrate", "fit", str(recording), "--tracker", str(track), "--time-offset", "auto", "--at-rest",
                "--robot", "prototype", "--model", "stretch+holes", "--out", str(calibrated), "--json")
     summary = json.loads(out.stdout)
-    assert summary["samples"] == 14  # one per hold: 3 pulls, 3 pairs, 8 bends
+    # One per hold: 3 pulls, 3 pairs, 8 bends, and straight before and after if the recording
+    # caught 0.5 s of either.
+    assert 14 <= summary["samples"] <= 16
     assert summary["nominal"]["mean_mm"] > 5 * summary["fit"]["mean_mm"]
     # The same fit in this process, for its covariance: the file holds what it found.
     dataset = data.load([str(recording)], nominal, [str(track)], "auto", rest_only=True)
