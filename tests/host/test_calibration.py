@@ -318,7 +318,8 @@ def test_time_offset_auto_finds_the_trackers_clock_and_at_rest_keeps_one_sample_
     assert found == pytest.approx(offset, abs=0.02) and correlation > 0.6  # tip and cable speeds: alike, not equal
     dataset = calibration_data.load([str(recording)], robot, [str(tracker)], "auto")
     assert "found by motion" in dataset.source
-    assert np.abs(dataset.pulls - _hold_and_ramp(dataset.times - offset, robot)).max() < 2e-5
+    # Within what the offset's 20 ms tolerance allows on the ramps (at most 4 mm/s).
+    assert np.abs(dataset.pulls - _hold_and_ramp(dataset.times - offset, robot)).max() < 0.004 * 0.02
     held = calibration_data.load([str(recording)], robot, [str(tracker)], "auto", rest_only=True)
     # 2 s holds less 0.25 s at either end: one averaged sample each, the tracker's noise averaged down.
     assert 12 <= len(held) <= 15 and "holds, each averaged" in held.source
@@ -331,7 +332,7 @@ def test_time_offset_auto_finds_the_trackers_clock_and_at_rest_keeps_one_sample_
     with pytest.raises(UsageError, match="cannot line its clock up with .* is it the same motion"):
         calibration_data.load([str(recording)], robot, [str(other)], "auto")
     # A recording without holds has nothing at rest.
-    moving = write_recording(tmp_path, robot, 0.003 * np.sin(times)[:, None] * np.ones(3), times)
+    moving = write_recording(tmp_path, robot, 0.003 * np.sin(3 * times)[:, None] * np.ones(3), times)
     with pytest.raises(UsageError, match="no tracker sample .* at rest"):
         calibration_data.load([str(moving)], robot, [str(tracker)], 17.31, rest_only=True)
 
