@@ -65,7 +65,7 @@
         <description>Reserved for boards with current sensing: an actuator drew more than its current limit and was switched off. Remedy: check for a mechanical block or a short; clear faults. Never set by boards without current sensing.</description>
       </entry>
       <entry value="128" name="TDCR_FAULT_LOOP_OVERRUN">
-        <description>Latched. A control tick took longer than the control period, so timing can no longer be guaranteed; the worst case is in TDCR_CONTROLLER_STATUS.loop_time_max. Remedy: lower the telemetry rate or the actuator count per controller; report it if it happens at the defaults; clear faults.</description>
+        <description>Latched. A control tick started later than LOOP_OVR_US (default: the control period) after it was due, or ended later than that, so timing can no longer be guaranteed; the worst cases are in TDCR_CONTROLLER_STATUS.tick_late_max and loop_time_max. Remedy: lower the telemetry rate or the actuator count per controller; report it if it happens at the defaults; clear faults.</description>
       </entry>
       <entry value="256" name="TDCR_FAULT_NOT_HOMED">
         <description>Condition, not latched: the actuator positions are not referenced (after boot or an encoder jump), so arming is refused. Remedy: run MAV_CMD_TDCR_HOME; cleared when homing succeeds.</description>
@@ -259,6 +259,9 @@
       <field type="uint32_t" name="tx_dropped">Telemetry frames not sent because the transmit buffer was full, since boot (replies are never dropped).</field>
       <field type="uint8_t" name="commander_system">System id of the host that drives this controller (armed it or started homing), 0 when none: only that host's arm, setpoint, homing and parameter commands are accepted until the controller leaves ARMED or HOMING.</field>
       <field type="uint8_t" name="commander_component">Component id of that host, 0 when none.</field>
+      <field type="uint32_t" name="tick_late_max" units="us">Latest start of a control tick after its due time (the timer event), since boot. Above LOOP_OVR_US (default: the control period) it is a TDCR_FAULT_LOOP_OVERRUN.</field>
+      <field type="uint16_t" name="tick_late_p99" units="us">99th percentile of the control ticks' start lateness over the last full second.</field>
+      <field type="uint32_t" name="ticks_missed">Control periods in which no tick ran, since boot (the tick was held off for a whole period or more).</field>
     </message>
   </messages>
 </mavlink>

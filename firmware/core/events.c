@@ -4,6 +4,11 @@
 #include <stdarg.h>
 #include <stdio.h>
 
+#include "hal/hal.h"
+
+/* Posted from the control tick (faults) and the main loop (replies, notices): the ring is
+ * changed with the tick masked; the text is formatted before, outside that section. */
+
 static event_t queue[EVENT_QUEUE_LEN];
 static uint8_t head;   /* index of the oldest message */
 static uint8_t count;
@@ -32,23 +37,27 @@ void events_post(event_severity_t severity, const char *fmt, ...)
     if (observer != NULL) {
         observer(&event);
     }
+    uint32_t token = hal_lock();
     if (count == EVENT_QUEUE_LEN) {
         dropped++;
-        return;
+    } else {
+        queue[(head + count) % EVENT_QUEUE_LEN] = event;
+        count++;
     }
-    queue[(head + count) % EVENT_QUEUE_LEN] = event;
-    count++;
+    hal_unlock(token);
 }
 
 bool events_pop(event_t *out)
 {
-    if (count == 0) {
-        return false;
+    uint32_t token = hal_lock();
+    bool any = count > 0;
+    if (any) {
+        *out = queue[head];
+        head = (uint8_t)((head + 1) % EVENT_QUEUE_LEN);
+        count--;
     }
-    *out = queue[head];
-    head = (uint8_t)((head + 1) % EVENT_QUEUE_LEN);
-    count--;
-    return true;
+    hal_unlock(token);
+    return any;
 }
 
 uint32_t events_dropped(void)

@@ -4,8 +4,10 @@
 
 /*
  * Rules for implementers:
- * - Everything here is called from the main loop only, never from an interrupt, so a port
- *   may keep its ISRs float-free and share state with them through plain integer counters.
+ * - Called from the main loop, except what the control tick calls from the port's timer
+ *   interrupt (hal_tick_start): hal_micros, hal_encoder_count, hal_estop_input, hal_pwm_set,
+ *   hal_driver_enable, hal_watchdog_kick. Those must be safe to call from that interrupt; the
+ *   rest (serial, flash, counters) only ever runs in the main loop.
  * - No call blocks: serial I/O moves what fits and returns; flash calls may take the time the
  *   part needs for one page (the core only touches flash when disarmed).
  * - Channels are numbered 0..HAL_MAX_CHANNELS-1; a port with fewer channels ignores writes to
@@ -22,6 +24,17 @@
 
 /* Bring up clocks, timers, PWM (all outputs at 0), serial, flash access; called once first. */
 void hal_init(void);
+
+/* Start the control tick: call app_timer_interrupt() (core/app.h) every period_us from a timer
+ * interrupt that preempts the communication interrupts. Returns false when the port has no such
+ * timer for this period: the main loop then runs the tick itself (sim, native, or a period the
+ * port's timer cannot make). */
+bool hal_tick_start(uint32_t period_us);
+
+/* Mask the tick's interrupt (and any below it) until hal_unlock; nestable: the token restores
+ * what was before. Held only for short, bounded sections (docs/firmware.md). */
+uint32_t hal_lock(void);
+void hal_unlock(uint32_t token);
 
 /* Monotonic microseconds since boot; wraps at 2^32 (71.6 min), the core extends it to 64 bit. */
 uint32_t hal_micros(void);

@@ -76,7 +76,7 @@ static void drain_output(void)
 
 static void check_outputs_safe(void)
 {
-    const controller_t *c = &app_instance()->controller;
+    const controller_t *c = &app_instance()->control.controller;
     if (!controller_outputs_active(c)) {
         for (uint8_t i = 0; i < HAL_MAX_CHANNELS; i++) {
             if (fake_pwm(i) != 0) {
@@ -141,7 +141,7 @@ static bool held_bytes_complete_by_crc_coincidence(const uint8_t *bytes, size_t 
 
 static void send_estop_and_check(void)
 {
-    app_t *app = app_instance();
+    node_t *app = app_instance();
     if (app->hung) {
         return;   /* test-only hang: the hardware watchdog's job */
     }
@@ -150,8 +150,8 @@ static void send_estop_and_check(void)
     mavlink_msg_command_long_pack_chan(HOST_SYS, ESTOP_HOST, MAVLINK_COMM_0, &msg, 0, 0,
                                        MAV_CMD_TDCR_ESTOP, 0, 0, 0, 0, 0, 0, 0, 0);
     uint8_t stream[2 * MAVLINK_MAX_PACKET_LEN + 1];
-    size_t held = app->link.rx.len;
-    memcpy(stream, app->link.rx.buf, held);
+    size_t held = app->transport.rx.len;
+    memcpy(stream, app->transport.rx.buf, held);
     uint16_t estop_len = mavlink_msg_to_send_buffer(stream + held, &msg);
     fake_serial_inject(stream + held, estop_len);
     fake_time_advance_us(1000);
@@ -168,8 +168,8 @@ static void send_estop_and_check(void)
         }
     }
     check_outputs_safe();
-    if (!app->reboot_pending && app->controller.state != CTRL_ESTOP &&
-        app->controller.state != CTRL_BOOT) {
+    if (!app->reboot_pending && app->control.controller.state != CTRL_ESTOP &&
+        app->control.controller.state != CTRL_BOOT) {
         __builtin_trap();   /* acknowledged, yet not stopped */
     }
 }

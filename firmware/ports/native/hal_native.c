@@ -102,6 +102,28 @@ void hal_init(void)
 
 uint32_t hal_micros(void) { return (uint32_t)fake.time_us; }
 
+/* No interrupts here: the core's main loop runs the tick (tests call control_tick directly to
+ * play an interrupt's timing). The lock only counts, so tests can see it is always released. */
+bool hal_tick_start(uint32_t period_us)
+{
+    (void)period_us;
+    return false;
+}
+
+static uint32_t lock_depth;
+
+uint32_t hal_lock(void)
+{
+    return lock_depth++;
+}
+
+void hal_unlock(uint32_t token)
+{
+    lock_depth = token;
+}
+
+uint32_t fake_lock_depth(void) { return lock_depth; }
+
 void hal_pwm_set(uint8_t channel, int16_t duty)
 {
     if (channel < HAL_MAX_CHANNELS) {

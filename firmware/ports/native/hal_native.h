@@ -52,6 +52,9 @@ void fake_set_estop_input(bool asserted);
 bool fake_driver_enabled(void);
 void fake_set_link_counters(uint32_t rx_overruns, uint32_t can_errors);
 
+/* How deep hal_lock is held now (0 between main-loop calls: every section released). */
+uint32_t fake_lock_depth(void);
+
 void fake_set_unique_id(const uint8_t id[HAL_UNIQUE_ID_BYTES]);
 void fake_set_reset_cause(hal_reset_cause_t cause);
 

@@ -59,12 +59,13 @@ int main(int argc, char **argv)
         {"ACT_COUNT", (float)actuators}, {"SEG_INDEX", 0}, {"CTRL_INDEX", 0}};
     app_options_t options = {.overrides = overrides, .override_count = 3};
     app_init(&options);
-    app_t *app = app_instance();
-    controller_t *c = &app->controller;
+    node_t *app = app_instance();
+    control_t *control = &app->control;
+    controller_t *c = &control->controller;
     fake_time_advance_us(1000);
     app_poll();
-    if (controller_home(c, -1, HOME_CURRENT, app->now_us) != CTRL_OK ||
-        controller_arm(c, app->now_us) != CTRL_OK) {
+    if (controller_home(c, -1, HOME_CURRENT, control->now_us) != CTRL_OK ||
+        controller_arm(c, control->now_us) != CTRL_OK) {
         fprintf(stderr, "native: could not arm (state %d, faults 0x%x)\n", c->state,
                 (unsigned)controller_fault_flags(c));
         return 1;
@@ -72,9 +73,9 @@ int main(int argc, char **argv)
 
     double tick_ns_total = 0.0, tick_ns_max = 0.0;
     for (long t = 0; t < ticks; t++) {
-        fake_time_advance_us(app->period_us);
-        plant_step(app->period_us * 1e-6);
-        uint64_t now = app->now_us + app->period_us;
+        fake_time_advance_us(control->period_us);
+        plant_step(control->period_us * 1e-6);
+        uint64_t now = control->now_us + control->period_us;
         if (t % 20 == 0) {   /* 50 Hz stream, 100 ms lead, 2 mm sine at 0.3 Hz */
             double when_s = (double)(now + 100000) * 1e-6;
             for (int s = 0; s < c->segment_count; s++) {
@@ -85,15 +86,14 @@ int main(int argc, char **argv)
                 controller_setpoint(c, s, (uint32_t)t, now + 100000, len, NULL, false, now);
             }
         }
-        /* The scheduler, the link and the tick as in the firmware; the tick timed alone. */
+        /* The tick as the timer interrupt runs it, timed alone; then the main loop's telemetry. */
         double t0 = now_ns();
-        app_control_tick(app, now);
+        app_timer_interrupt(0);
         double dt = now_ns() - t0;
         tick_ns_total += dt;
         tick_ns_max = dt > tick_ns_max ? dt : tick_ns_max;
-        app->now_us = now;
-        app->last_micros = hal_micros();
-        link_transmit(app, now);
+        control_main_loop_alive(control);
+        telemetry_service(app, now);
         uint8_t sink[512];
         while (fake_serial_take(sink, sizeof sink) > 0) {
         }

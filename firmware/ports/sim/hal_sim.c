@@ -278,6 +278,24 @@ uint32_t hal_micros(void)
     return (uint32_t)board.sim_time_us;
 }
 
+/* One thread in lockstep with the plant: the main loop runs the tick when it is due, so its
+ * lateness is the main loop's pass (SIM_STEP_US steps). Nothing to mask. */
+bool hal_tick_start(uint32_t period_us)
+{
+    (void)period_us;
+    return false;
+}
+
+uint32_t hal_lock(void)
+{
+    return 0;
+}
+
+void hal_unlock(uint32_t token)
+{
+    (void)token;
+}
+
 void hal_pwm_set(uint8_t channel, int16_t duty)
 {
     if (channel < HAL_MAX_CHANNELS) {

@@ -146,7 +146,7 @@ int main(int argc, char **argv)
          * syscalls would cost a quarter of a core per controller at real time. */
         uint8_t assigned;
         if (sim_board_service_link(&assigned)) {
-            app_keep_can_node(app_instance(), assigned);
+            storage_keep_can_node(app_instance(), assigned);
         }
         for (unsigned step = 0; step < SIM_STEPS_PER_SLICE; step++) {
             app_poll();

@@ -16,8 +16,8 @@
  *  - SysTick interrupts come from a host timer, late or merged when the host is busy, so
  *    microseconds are read from TIM5, which QEMU computes from its clock (1 GHz timer clock);
  *  - TIM2-5 compute their update interrupt's time wrongly (at about twice the emulator's clock,
- *    hw/timer/stm32f2xx_timer.c), so there is no wake timer: the 1 kHz SysTick ends every sleep
- *    of the main loop, and a control tick may run up to 1 ms after it was due;
+ *    hw/timer/stm32f2xx_timer.c), and TIM6/7 are stubs: the control tick runs from SysTick on
+ *    both boards;
  *  - the IWDG is a stub: a SysTick-driven stand-in with the same timeout resets a hung loop;
  *  - the unique-id area at 0x1FFF7A10 is unmapped (reading it faults): the id is synthetic.
  */
@@ -39,7 +39,6 @@
 #define BOARD_WATCHDOG_EMULATED 1
 #define BOARD_UID_SYNTHETIC 1
 #define BOARD_EMULATOR_TIMER_HZ 1000000000u   /* QEMU computes TIM2-5 from its clock at 1 GHz */
-#define BOARD_HAS_WAKE_TIMER 0
 #else
 #define BOARD_SERIAL_USART USART2   /* PA2/PA3, wired to the ST-LINK virtual COM port */
 #define BOARD_SERIAL_IRQN USART2_IRQN
@@ -51,12 +50,6 @@
 #define BOARD_FLASH_IN_RAM 0
 #define BOARD_WATCHDOG_EMULATED 0
 #define BOARD_UID_SYNTHETIC 0
-/* TIM7, a basic timer: every timer with channels is taken by the encoders or the PWM. */
-#define BOARD_HAS_WAKE_TIMER 1
-#define BOARD_WAKE_TIMER TIM7
-#define BOARD_WAKE_TIMER_RCC RCC_APB1ENR_TIM7
-#define BOARD_WAKE_TIMER_IRQN TIM7_IRQN
-#define BOARD_WAKE_TIMER_HANDLER TIM7_IRQHandler
 #endif
 
 /* Safety lines (docs/hardware.md). The e-stop input is active low with the internal pull-up:
@@ -78,10 +71,13 @@
 #define BOARD_DRIVER_ENABLE_PORT GPIOB
 #define BOARD_DRIVER_ENABLE_PIN 10
 
-/* Interrupt priorities (0 = most urgent, 15 = least; 4 bits implemented). Serial receive must
- * preempt the tick so a byte is never lost while the SysTick handler runs. */
+/* Interrupt priorities (0 = most urgent, 15 = least; 4 bits implemented). The control tick runs
+ * in the SysTick handler and preempts the link: its start jitter is then the longest section
+ * that masks it (hal_lock), not the link's processing. It never loses a received byte: a tick
+ * (measured by make bench, well under 50 us at 168 MHz) is shorter than one byte at 115200 baud
+ * (87 us; the USART holds one byte besides the one arriving) and than the bxCAN FIFO's three
+ * frames (>= 141 us at 1 Mbit/s). Real-board check: docs/firmware.md. */
+#define IRQ_PRIORITY_SYSTICK 2
 #define IRQ_PRIORITY_SERIAL 4
-#define IRQ_PRIORITY_SYSTICK 8
-#define IRQ_PRIORITY_WAKE 12        /* its handler only clears a flag: the wake-up is the point */
 
 #endif /* TDCR_STM32F4_BOARD_H */

@@ -105,7 +105,7 @@ void link_port_poll(void)
         uint8_t assigned;
         if (can_serial_poll(&buffers.can, &can_driver, hal_micros(), &assigned)) {
             bxcan_set_node(assigned);
-            app_keep_can_node(app_instance(), assigned);
+            storage_keep_can_node(app_instance(), assigned);
         }
     }
 }

@@ -22,9 +22,6 @@ void USART2_IRQHandler(void);
 void CAN1_TX_IRQHandler(void);
 void CAN1_RX0_IRQHandler(void);
 void CAN1_SCE_IRQHandler(void);
-#if BOARD_HAS_WAKE_TIMER
-void BOARD_WAKE_TIMER_HANDLER(void);
-#endif
 
 /* Exceptions and interrupts the port does not use end in Default_Handler, which treats them
  * as a fault: an unexpected interrupt means the firmware is not what we think it is. */
@@ -65,9 +62,6 @@ const vector_t vector_table[CORE_EXCEPTIONS + DEVICE_IRQS] = {
     [CORE_EXCEPTIONS + CAN1_TX_IRQN] = CAN1_TX_IRQHandler,   /* link_port.c (LINK_PORT = 1) */
     [CORE_EXCEPTIONS + CAN1_RX0_IRQN] = CAN1_RX0_IRQHandler,
     [CORE_EXCEPTIONS + CAN1_SCE_IRQN] = CAN1_SCE_IRQHandler,
-#if BOARD_HAS_WAKE_TIMER
-    [CORE_EXCEPTIONS + BOARD_WAKE_TIMER_IRQN] = BOARD_WAKE_TIMER_HANDLER,   /* wake_timer.c */
-#endif
 };
 #pragma GCC diagnostic pop
 

@@ -1,8 +1,10 @@
-/* Time base of the stm32f4 port: SysTick interrupt counts milliseconds, hal_micros interpolates. */
+/* Time base and control tick of the stm32f4 port: the SysTick interrupt counts milliseconds
+ * (hal_micros interpolates) and runs the core's control tick every LOOP_RATE_HZ period. */
 #include "ports/stm32f4/systick.h"
 
 #include <stdbool.h>
 
+#include "core/app.h"
 #include "hal/hal.h"
 #include "ports/stm32f4/board.h"
 #include "ports/stm32f4/watchdog.h"
@@ -25,10 +27,56 @@ void systick_init(uint32_t sysclk_hz)
     systick_micros_source_init();
 }
 
+/* The control tick: every tick_every_ms SysTick interrupts, once hal_tick_start ran. */
+static volatile bool tick_running;
+static uint32_t tick_every_ms;
+static uint32_t ms_until_tick;
+
+bool hal_tick_start(uint32_t period_us)
+{
+    if (period_us == 0 || period_us % 1000u != 0) {
+        return false;   /* SysTick counts whole milliseconds: the main loop runs such a tick */
+    }
+    uint32_t token = hal_lock();
+    tick_every_ms = period_us / 1000u;
+    ms_until_tick = tick_every_ms;
+    tick_running = true;
+    hal_unlock(token);
+    return true;
+}
+
+/* PRIMASK: masks the tick and the communication interrupts below it (not faults). */
+uint32_t hal_lock(void)
+{
+    uint32_t primask;
+    __asm volatile("mrs %0, primask\n\tcpsid i" : "=r"(primask)::"memory");
+    return primask;
+}
+
+void hal_unlock(uint32_t token)
+{
+    if ((token & 1u) == 0) {
+        __asm volatile("cpsie i" ::: "memory");
+    }
+}
+
+/* Microseconds since SysTick last wrapped (the event that raised its interrupt). */
+static uint32_t since_wrap_us(void)
+{
+    return (reload - SYSTICK->VAL) / cycles_per_us;
+}
+
 void SysTick_Handler(void)
 {
     tick_ms = tick_ms + 1u;
     watchdog_on_tick();   /* integer-only; a no-op unless the board emulates the watchdog */
+    if (tick_running && --ms_until_tick == 0) {
+        ms_until_tick = tick_every_ms;
+        /* The one handler that uses the FPU (the controller is float): the Cortex-M4F stacks
+         * the interrupted code's FPU registers lazily (FPCCR.ASPEN/LSPEN, set at reset), and no
+         * other interrupt uses the FPU, so nothing is corrupted (docs/firmware.md). */
+        app_timer_interrupt(since_wrap_us());
+    }
 }
 
 uint32_t systick_millis(void)

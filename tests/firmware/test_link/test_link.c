@@ -265,11 +265,11 @@ static void test_commands_are_acked_with_the_right_result(void)
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
     run_ms(1000);
     /* Armed, waiting for a first setpoint: still armed within ARM_IDLE_MS ... */
-    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, app_instance()->controller.state);
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, app_instance()->control.controller.state);
     set_param("ARM_IDLE_MS", 500);
     run_ms(1000);
     /* ... and without setpoints past it the watchdog holds, then disarms. */
-    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, app_instance()->controller.state);
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, app_instance()->control.controller.state);
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_DENIED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_TDCR_CLEAR_FAULTS, 0, 0));
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_UNSUPPORTED, command(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 2, 0));
@@ -288,11 +288,11 @@ static void test_estop_zeroes_outputs_before_the_ack_and_blocks_commands(void)
     for (int i = 0; i < 3; i++) {
         TEST_ASSERT_EQUAL_INT(0, fake_pwm((uint8_t)i));
     }
-    TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, app_instance()->controller.state);
+    TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, app_instance()->control.controller.state);
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_TEMPORARILY_REJECTED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_REQUEST_MESSAGE, MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0));
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_TDCR_CLEAR_FAULTS, 0, 0));
-    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, app_instance()->controller.state);
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, app_instance()->control.controller.state);
 }
 
 static void test_timesync_request_is_answered_with_controller_time(void)
@@ -354,7 +354,7 @@ static void test_unassigned_six_actuator_board_claims_no_segment(void)
     clear_received();
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, 0));
     run_ms(400);   /* the reboot, then the boot-time SEGMENT_INFO of both segments */
-    TEST_ASSERT_EQUAL_INT(2, app_instance()->controller.segment_count);
+    TEST_ASSERT_EQUAL_INT(2, app_instance()->control.controller.segment_count);
     int infos = 0, states = 0;
     for (int i = 0; i < received_count; i++) {
         if (received[i].msgid == MAVLINK_MSG_ID_TDCR_SEGMENT_INFO) {
@@ -377,8 +377,8 @@ static void test_save_reboot_restores_parameters_and_actuator_count(void)
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, 0));
     run_ms(200);
     TEST_ASSERT_EQUAL_UINT32(1, fake_reboots());
-    TEST_ASSERT_EQUAL_INT(6, app_instance()->controller.settings.actuator_count);
-    TEST_ASSERT_EQUAL_INT(2, app_instance()->controller.segment_count);
+    TEST_ASSERT_EQUAL_INT(6, app_instance()->control.controller.settings.actuator_count);
+    TEST_ASSERT_EQUAL_INT(2, app_instance()->control.controller.segment_count);
     clear_received();
     run_ms(200);
     int segments_seen[256] = {0};
@@ -418,7 +418,7 @@ static void test_failed_save_is_reported(void)
 {
     fake_flash_fail_program(true);
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_FAILED, command(MAV_CMD_PREFLIGHT_STORAGE, PARAM_WRITE_PERSISTENT, 0));
-    TEST_ASSERT_BITS_HIGH(FAULT_PARAM_STORE_WRITE, app_instance()->controller.faults);
+    TEST_ASSERT_BITS_HIGH(FAULT_PARAM_STORE_WRITE, app_instance()->control.controller.faults);
 }
 
 static void send_setpoint(float length_m, uint64_t at, uint8_t flags)
@@ -440,19 +440,19 @@ static void test_setpoints_over_the_link_move_and_nan_stops(void)
     command(MAV_CMD_PREFLIGHT_STORAGE, PARAM_WRITE_PERSISTENT, 0);
     command(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, 0);
     run_ms(200);
-    TEST_ASSERT_EQUAL_INT(25, app_instance()->link.compid);
+    TEST_ASSERT_EQUAL_INT(25, app_instance()->transport.compid);
     command(MAV_CMD_TDCR_HOME, -1, TDCR_HOME_METHOD_CURRENT);
     TEST_ASSERT_EQUAL_INT(MAV_RESULT_ACCEPTED, command(MAV_CMD_COMPONENT_ARM_DISARM, 1, 0));
     for (int k = 1; k <= 20; k++) {
-        send_setpoint(0.220f + 0.0001f * (float)k, app_instance()->now_us + 100000, 0);
+        send_setpoint(0.220f + 0.0001f * (float)k, app_instance()->control.now_us + 100000, 0);
         run_ms(20);
     }
-    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, app_instance()->controller.state);
-    TEST_ASSERT_FLOAT_WITHIN(0.3f, 76.5f, app_instance()->controller.target_mm[0]);
+    TEST_ASSERT_EQUAL_INT(CTRL_ARMED, app_instance()->control.controller.state);
+    TEST_ASSERT_FLOAT_WITHIN(0.3f, 76.5f, app_instance()->control.controller.target_mm[0]);
     TEST_ASSERT_TRUE(fake_pwm(0) > 0);   /* still driving outward, toward the last point */
-    send_setpoint(NAN, app_instance()->now_us + 100000, 0);
+    send_setpoint(NAN, app_instance()->control.now_us + 100000, 0);
     run_ms(2);
-    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, app_instance()->controller.state);
+    TEST_ASSERT_EQUAL_INT(CTRL_FAULT, app_instance()->control.controller.state);
     TEST_ASSERT_EQUAL_INT(0, fake_pwm(0));
     TEST_ASSERT_TRUE(statustext_contains("rejected"));
     encoder_follows = false;
@@ -479,7 +479,7 @@ static void test_messages_for_another_component_are_ignored(void)
     send_msg(&msg);
     run_ms(3);
     TEST_ASSERT_EQUAL_INT(0, count_of(MAVLINK_MSG_ID_COMMAND_ACK));
-    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, app_instance()->controller.state);
+    TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, app_instance()->control.controller.state);
 }
 
 int main(void)

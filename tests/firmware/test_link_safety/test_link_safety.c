@@ -9,6 +9,7 @@
 #include <unity.h>
 
 #include "core/app.h"
+#include "core/dispatch.h"
 #include "core/events.h"
 #include "core/param_store.h"
 #include "core/params.h"
@@ -177,7 +178,7 @@ static void send_setpoint_from(uint8_t comp, float length0_m)
     float len[3] = {length0_m, 0.220f, 0.220f};
     float vel[3] = {0, 0, 0};
     mavlink_msg_tdcr_cable_setpoint_pack_chan(HOST_SYS, comp, MAVLINK_COMM_0, &msg,
-                                              app_instance()->now_us + 100000, 1, len, vel, 1,
+                                              app_instance()->control.now_us + 100000, 1, len, vel, 1,
                                               CONTROLLER_COMP, 0, 0);
     send_msg(&msg);
 }
@@ -194,7 +195,7 @@ static mavlink_tdcr_controller_status_t request_status(uint8_t comp)
     return out;
 }
 
-static controller_t *ctl(void) { return &app_instance()->controller; }
+static controller_t *ctl(void) { return &app_instance()->control.controller; }
 
 static double true_mm(int ch) { return plant.act[ch].output_mm; }
 
@@ -214,7 +215,7 @@ static void boot_provisioned(void)
     command(MAV_CMD_PREFLIGHT_STORAGE, PARAM_WRITE_PERSISTENT, 0);
     command(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, 0);
     run_ms(200);
-    TEST_ASSERT_EQUAL_INT(CONTROLLER_COMP, app_instance()->link.compid);
+    TEST_ASSERT_EQUAL_INT(CONTROLLER_COMP, app_instance()->transport.compid);
 }
 
 static void homed_and_armed_by(uint8_t comp)
@@ -596,15 +597,15 @@ static void test_every_truncation_of_every_message_type_followed_by_an_estop_is_
             }
             /* Back to ARMED for the next case (host A is the commander again). */
             controller_clear_faults(ctl(), 0);
-            controller_arm(ctl(), app_instance()->now_us);
-            commander_take(&app_instance()->link.commander, HOST_SYS, HOST_A);
+            controller_arm(ctl(), app_instance()->control.now_us);
+            commander_take(&app_instance()->commander, HOST_SYS, HOST_A);
             cases++;
         }
     }
     TEST_ASSERT_TRUE(cases > 10000);
     /* The 16-bit CRC's chance, not a parser weakness: at most a few in ten thousand cases. */
     TEST_ASSERT_TRUE_MESSAGE(coincidences <= cases / 5000u, "more CRC coincidences than chance");
-    TEST_ASSERT_TRUE(app_instance()->link.rx.frames_bad >= cases);
+    TEST_ASSERT_TRUE(app_instance()->transport.rx.frames_bad >= cases);
 }
 
 /* A frame cut by only its last byte, whose CRC's high byte is 0xFD, is completed by the next
@@ -633,8 +634,8 @@ static void test_a_frame_cut_by_its_last_byte_does_not_take_the_next_frames_star
         TEST_ASSERT_EQUAL_INT(1, count_of(MAVLINK_MSG_ID_PARAM_VALUE));   /* the cut frame "passed" */
         TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, ctl()->state);                  /* and so did the e-stop */
         controller_clear_faults(ctl(), 0);
-        controller_arm(ctl(), app_instance()->now_us);
-        commander_take(&app_instance()->link.commander, HOST_SYS, HOST_A);
+        controller_arm(ctl(), app_instance()->control.now_us);
+        commander_take(&app_instance()->commander, HOST_SYS, HOST_A);
     }
     TEST_ASSERT_EQUAL_UINT(3, found);
 }
@@ -710,12 +711,13 @@ static void test_driver_enable_is_on_only_while_armed_or_homing(void)
     mavlink_msg_command_long_pack_chan(HOST_SYS, HOST_A, MAVLINK_COMM_0, &msg, 1, 0,
                                        MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0);
     send_msg(&msg);
-    link_receive(app_instance(), NULL, 0, app_instance()->now_us);   /* nothing: no tick either */
+    transport_receive(&app_instance()->transport, NULL, 0, dispatch_frame, app_instance());   /* nothing: no tick either */
     size_t n = fake_serial_pending_rx();
     uint8_t bytes[MAVLINK_MAX_PACKET_LEN];
     TEST_ASSERT_TRUE(n <= sizeof bytes);
     n = hal_serial_read(bytes, n);
-    link_receive(app_instance(), bytes, (uint32_t)n, app_instance()->now_us);   /* no tick ran */
+    transport_receive(&app_instance()->transport, bytes, (uint32_t)n, dispatch_frame,
+                      app_instance());   /* no tick ran */
     TEST_ASSERT_EQUAL_INT(CTRL_DISARMED, ctl()->state);
     TEST_ASSERT_EQUAL_INT(0, fake_pwm(0));
     TEST_ASSERT_FALSE(fake_driver_enabled());
@@ -736,13 +738,13 @@ static void test_the_estop_input_latches_in_the_same_tick_and_holds_until_releas
         run_ms(20);
     }
     TEST_ASSERT_TRUE(fake_pwm(0) != 0);
-    uint32_t ticks = app_instance()->ticks;
+    uint32_t ticks = app_instance()->control.health.ticks;
     fake_set_estop_input(true);
     clear_received();
-    while (app_instance()->ticks == ticks) {
+    while (app_instance()->control.health.ticks == ticks) {
         run_ms(1);
     }
-    TEST_ASSERT_EQUAL_UINT32(ticks + 1, app_instance()->ticks);   /* the very tick that sampled it */
+    TEST_ASSERT_EQUAL_UINT32(ticks + 1, app_instance()->control.health.ticks);   /* the very tick that sampled it */
     TEST_ASSERT_EQUAL_INT(CTRL_ESTOP, ctl()->state);
     for (uint8_t ch = 0; ch < HAL_MAX_CHANNELS; ch++) {
         TEST_ASSERT_EQUAL_INT(0, fake_pwm(ch));
