@@ -35,11 +35,11 @@ def build_native() -> pathlib.Path:
 
 
 def callgrind_instructions(exe: pathlib.Path, actuators: int) -> float:
-    """Instructions inside app_control_tick (inclusive) per tick."""
+    """Instructions inside control_tick (inclusive: what the timer interrupt runs) per tick."""
     with tempfile.TemporaryDirectory() as tmp:
         out = pathlib.Path(tmp) / "callgrind.out"
         run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
-             "--toggle-collect=app_control_tick", str(exe), "--actuators", str(actuators),
+             "--toggle-collect=control_tick", str(exe), "--actuators", str(actuators),
              "--ticks", str(CALLGRIND_TICKS)])
         summary = re.search(r"^(?:summary|totals):\s*(\d+)", out.read_text(), re.M)
         if summary is None:
@@ -88,7 +88,7 @@ def main() -> int:
     rows = []
     ir = {n: callgrind_instructions(exe, n) for n in (3, 6)}
     ns = {n: wall_ns_per_tick(exe, n) for n in (3, 6)}
-    print("Control tick (native gcc -O2, armed, streaming; app_control_tick inclusive)")
+    print("Control tick (native gcc -O2, armed, streaming; control_tick inclusive)")
     print(f"{'actuators':>10} {'instr/tick':>12} {'ns/tick':>10} {'% of 1 ms':>10}")
     for n in (3, 6):
         print(f"{n:>10} {ir[n]:>12.0f} {ns[n]:>10.0f} {ns[n] / 1e4:>9.3f}%")

@@ -142,7 +142,8 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
     }
 
     float position = encoder_position_mm(&act->encoder);
-    float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm, velocity, position, dt_s);
+    float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm, velocity, position,
+                            encoder_velocity_mm_s(&act->encoder), dt_s);
     if (update_stall(act, duty, now_us)) {
         act->faults |= FAULT_ENCODER_STALL;
     }

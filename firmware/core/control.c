@@ -93,7 +93,11 @@ void control_tick(control_t *c, uint32_t since_due_us)
             return;   /* a second interrupt for one period: that period has had its tick */
         }
         skipped = (uint32_t)((due + period / 2u - expected) / period);
-        late = now - expected > UINT32_MAX ? UINT32_MAX : (uint32_t)(now - expected);
+        /* Measured on the timer's own clock (since_due_us), plus the periods that had no tick:
+         * hal_micros may run from another clock (QEMU's TIM5), so now - expected could even be
+         * negative for an interrupt that came on time. */
+        uint64_t behind = (uint64_t)since_due_us + (uint64_t)skipped * period;
+        late = behind > UINT32_MAX ? UINT32_MAX : (uint32_t)behind;
         uint64_t gap = now - previous;
         gap_us = gap > (uint64_t)CONTROL_DT_MAX_PERIODS * period ? CONTROL_DT_MAX_PERIODS * period
                                                                  : (uint32_t)gap;
@@ -101,7 +105,20 @@ void control_tick(control_t *c, uint32_t since_due_us)
             gap_us = 1;
         }
     }
+    if (c->started && c->ran_into_next && c->main_loop_passes == c->passes_at_tick) {
+        /* The previous tick ran past this one's due time and the main loop has not run since:
+         * this period gives the main loop its turn (the link, a commanded e-stop), counted as
+         * missed. Without it, ticks longer than the period would starve the main loop for good.
+         * On silicon such a tick is a LOOP_OVERRUN already (outputs off); under an emulator whose
+         * host descheduled it, it is the emulator's time, not the firmware's. */
+        c->ran_into_next = false;
+        c->due_us = due;
+        c->health.missed += skipped + 1u;
+        return;
+    }
+    c->passes_at_tick = c->main_loop_passes;
     c->started = true;
+    c->dt_us = gap_us;
     c->now_us = now;
     c->micros = micros;
     c->due_us = due;
@@ -134,6 +151,7 @@ void control_tick(control_t *c, uint32_t since_due_us)
     h->ticks++;
 
     const uint32_t duration = hal_micros() - micros;
+    c->ran_into_next = (uint64_t)late + duration >= period;
     h->duration_max_us = duration > h->duration_max_us ? duration : h->duration_max_us;
     c->window_duration_sum_us += duration;
     c->window_ticks++;
@@ -158,6 +176,7 @@ uint64_t control_now_us(control_t *c)
 void control_main_loop_alive(control_t *c)
 {
     c->main_loop_micros = hal_micros();
+    c->main_loop_passes++;
 }
 
 void control_expect_stall(control_t *c, bool expected)

@@ -52,6 +52,7 @@ typedef struct {
     uint64_t now_us;
     uint32_t micros;
     uint64_t due_us;             /* when the latest tick was due                                */
+    uint32_t dt_us;              /* the latest tick's dt: measured since the previous tick      */
     bool started;
     control_health_t health;
     /* The current one-second window of the averages. */
@@ -63,6 +64,9 @@ typedef struct {
     uint16_t late_top[CONTROL_LATE_TOP]; /* the window's largest lateness, descending        */
     volatile bool stall_expected;        /* flash work in progress: its stall is no overrun */
     volatile uint32_t main_loop_micros;  /* hal_micros() at the main loop's latest pass      */
+    volatile uint32_t main_loop_passes;  /* main loop passes since boot                      */
+    uint32_t passes_at_tick;             /* main_loop_passes when the latest tick ran         */
+    bool ran_into_next;                  /* the latest tick ended after the next one was due  */
 } control_t;
 
 /* Set up at boot (before the tick runs): the controller on the given configuration, the clock

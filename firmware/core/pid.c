@@ -15,28 +15,23 @@ void pid_reset(pid_state_t *pid)
 }
 
 float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
-                 float setpoint_velocity_mm_s, float measurement_mm, float dt_s)
+                 float setpoint_velocity_mm_s, float measurement_mm,
+                 float measurement_velocity_mm_s, float dt_s)
 {
     if (!isfinite(setpoint_mm) || !isfinite(setpoint_velocity_mm_s) ||
-        !isfinite(measurement_mm) || !(dt_s > 0.0f)) {
+        !isfinite(measurement_mm) || !isfinite(measurement_velocity_mm_s) || !(dt_s > 0.0f)) {
         pid_reset(pid);
         return 0.0f;
-    }
-    if (!pid->primed) {
-        /* Derivative on measurement needs a previous sample; starting from "no motion" avoids
-         * the kick a setpoint-derivative PID gives on arming. */
-        pid->last_measurement = measurement_mm;
-        pid->derivative = 0.0f;
-        pid->primed = true;
     }
 
     float error = setpoint_mm - measurement_mm;
 
-    float raw_rate = (measurement_mm - pid->last_measurement) / dt_s;
-    pid->last_measurement = measurement_mm;
+    /* D on the measurement's velocity, as the encoder times it from its edges: differencing
+     * 1 kHz positions of a 20 counts/mm encoder gives 0 or 50 mm/s spikes at creeping speeds.
+     * Damping the measurement, not the error, gives no kick on a setpoint step. */
     float rc = cfg->d_cutoff_hz > 0.0f ? 1.0f / (6.2831853f * cfg->d_cutoff_hz) : 0.0f;
     float alpha = dt_s / (dt_s + rc);
-    pid->derivative += alpha * (raw_rate - pid->derivative);
+    pid->derivative += alpha * (measurement_velocity_mm_s - pid->derivative);
 
     float feedforward = cfg->kff * setpoint_velocity_mm_s;
     float target;

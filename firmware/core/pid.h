@@ -7,7 +7,7 @@
 typedef struct {
     float kp;               /* duty per mm of error                                          */
     float ki;               /* duty per mm*s                                                 */
-    float kd;               /* duty per mm/s, applied to the measurement, not the error      */
+    float kd;               /* duty per mm/s of the measured velocity (not of the error)     */
     float kff;              /* duty per mm/s of reference velocity (feed-forward: a lead-screw
                                actuator's speed is about proportional to duty)              */
     float d_cutoff_hz;      /* first-order low-pass on the derivative (hall counts are coarse) */
@@ -21,19 +21,19 @@ typedef struct {
 
 typedef struct {
     float integral;         /* integral term in duty units (already multiplied by ki)       */
-    float derivative;       /* filtered d(measurement)/dt, mm/s                              */
-    float last_measurement;
+    float derivative;       /* the measured velocity, low-pass filtered, mm/s                */
     float last_output;
-    bool primed;            /* false until the first update after a reset                    */
 } pid_state_t;
 
 /* Clear integrator, derivative and slew history; call on arming and whenever control resumes. */
 void pid_reset(pid_state_t *pid);
 
-/* One control step of dt_s seconds with the reference velocity for feed-forward; returns the
+/* One control step of dt_s seconds (the measured time since the previous step) with the
+ * reference velocity for feed-forward and the encoder's measured velocity for D; returns the
  * duty to apply. A non-finite input or dt <= 0 returns 0 and resets the state (the caller's
  * fault handling decides what happens next). */
 float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
-                 float setpoint_velocity_mm_s, float measurement_mm, float dt_s);
+                 float setpoint_velocity_mm_s, float measurement_mm,
+                 float measurement_velocity_mm_s, float dt_s);
 
 #endif /* TDCR_CORE_PID_H */

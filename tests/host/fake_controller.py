@@ -206,7 +206,7 @@ class FakeController:
     def _status(self):
         return self._mav.tdcr_controller_status_encode(
             int(self.now() * 1e6), 0, self.faults, 50, self.accepted, self.rejected, self.dropped,
-            1000, 20, self.state, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+            1000, 20, self.state, 0, 0, 0, 0, 0, 0, 0, 0, 0, 120, 7, 1)
 
     def _segment_info(self, seg: FakeSegment):
         lo = [seg.nominal - self.home_position] * 3

@@ -138,14 +138,18 @@ def test_status_lists_state_faults_cables_and_tip(fake, capsys):
     assert "controller 0 (segment 0) on udpout:127.0.0.1" in out
     assert "DISARMED, faults: NOT_HOMED" in out and "220.00 220.00 220.00 mm" in out
     assert "tip +0.0000 +0.0000 +0.2200 m" in out
-    # The fake reports ticks of 20 us on average, 50 us at most, in a 1 ms period.
-    assert "loop: tick avg 20 us, max 50 us of 1000 us; setpoints 0 accepted, 0 rejected" in out
+    # The fake reports ticks of 20 us on average, 50 us at most, in a 1 ms period, starting 7 us
+    # late at p99, 120 us at worst, one period missed.
+    assert ("loop: tick avg 20 us, max 50 us of 1000 us; start late p99 7 us, max 120 us, 1 missed"
+            in out)
+    assert "setpoints 0 accepted, 0 rejected" in out
 
 
 def test_status_json_carries_the_loop_health(fake, capsys):
     assert tdcr(fake, "status", "--robot", "prototype", "--json") == 0
     loop = json.loads(capsys.readouterr().out)["controllers"][0]["loop"]
-    assert loop == {"period_us": 1000, "tick_avg_us": 20, "tick_max_us": 50, "setpoints_accepted": 0,
+    assert loop == {"period_us": 1000, "tick_avg_us": 20, "tick_max_us": 50, "late_p99_us": 7,
+                    "late_max_us": 120, "ticks_missed": 1, "setpoints_accepted": 0,
                     "setpoints_rejected": 0, "setpoints_dropped": 0, "reset_cause": "UNKNOWN"}
 
 

@@ -428,7 +428,9 @@ def run_status(args) -> int:
             print("  loop: no TDCR_CONTROLLER_STATUS received")
         else:
             print(f"  loop: tick avg {loop['tick_avg_us']} us, max {loop['tick_max_us']} us of "
-                  f"{loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
+                  f"{loop['period_us']} us; start late p99 {loop['late_p99_us']} us, max "
+                  f"{loop['late_max_us']} us, {loop['ticks_missed']} missed")
+            print(f"  setpoints {loop['setpoints_accepted']} accepted, "
                   f"{loop['setpoints_rejected']} rejected, {loop['setpoints_dropped']} dropped (late or queue "
                   f"full); last reset {loop['reset_cause']}")
         print(f"  {health.loss_line(entry['losses'])}")
@@ -470,7 +472,9 @@ def _loop_health(status) -> dict | None:
     if status is None:
         return None
     return {"period_us": status.loop_period, "tick_avg_us": status.loop_time_avg,
-            "tick_max_us": status.loop_time_max, "setpoints_accepted": status.setpoints_accepted,
+            "tick_max_us": status.loop_time_max, "late_p99_us": status.tick_late_p99,
+            "late_max_us": status.tick_late_max, "ticks_missed": status.ticks_missed,
+            "setpoints_accepted": status.setpoints_accepted,
             "setpoints_rejected": status.setpoints_rejected, "setpoints_dropped": status.setpoints_dropped,
             "reset_cause": protocol.enum_name("TDCR_RESET_CAUSE", status.reset_cause)}
 

@@ -62,6 +62,11 @@ class ControllerStatus:
     tx_dropped: int = 0
     commander_system: int = 0  # the host driving the controller, 0/0 when none
     commander_component: int = 0
+    # Control tick start after its timer event: worst since boot, 99th percentile of the last
+    # second; periods that had no tick at all since boot.
+    tick_late_max: int = 0
+    tick_late_p99: int = 0
+    ticks_missed: int = 0
 
 
 @dataclass(frozen=True)
@@ -149,7 +154,9 @@ class Telemetry:
                 rx_crc_errors=msg.rx_crc_errors, rx_parser_drops=msg.rx_parser_drops,
                 rx_overruns=msg.rx_overruns, can_errors=msg.can_errors,
                 events_dropped=msg.events_dropped, tx_dropped=msg.tx_dropped,
-                commander_system=msg.commander_system, commander_component=msg.commander_component)
+                commander_system=msg.commander_system, commander_component=msg.commander_component,
+                tick_late_max=msg.tick_late_max, tick_late_p99=msg.tick_late_p99,
+                ticks_missed=msg.ticks_missed)
         if kind == "STATUSTEXT":
             text = msg.text
             if isinstance(text, bytes):
