@@ -24,7 +24,27 @@
 
 #include "ports/stm32f4/regs.h"
 
+/* The external clock (HSE) the CAN bus needs (docs/can.md: the HSI's 1 % is out of the CAN
+ * bit timing's tolerance). The Nucleo-64 takes the ST-LINK's 8 MHz MCO on PH0 in bypass mode:
+ * that needs SB55 off, SB16 and SB50 on (UM1724 6.7.1, "MCO from ST-LINK"; check the board
+ * revision, docs/firmware.md). A board with an 8 MHz crystal builds with -DBOARD_HSE_BYPASS=0.
+ * BOARD_HSE_HZ 0: no HSE, the PLL runs from the HSI (QEMU ignores RCC anyway). */
+#ifndef BOARD_HSE_HZ
+#if defined(TDCR_BOARD_QEMU)
+#define BOARD_HSE_HZ 0u
+#else
+#define BOARD_HSE_HZ 8000000u
+#endif
+#endif
+#ifndef BOARD_HSE_BYPASS
+#define BOARD_HSE_BYPASS 1
+#endif
+
+/* SYSCLK: 168 MHz from the HSI (and what QEMU runs at), 160 MHz from the HSE, so that APB1 is
+ * 40 MHz: 20 quanta of 50 ns per 1 Mbit/s CAN bit (42 MHz allows no sample point near 87.5 %
+ * with SJW >= 3; can_timing.c). */
 #define BOARD_SYSCLK_HZ 168000000u
+#define BOARD_SYSCLK_HSE_HZ 160000000u
 #define BOARD_SERIAL_BAUD 115200u   /* the host link's default (host/tdcr/link/channel.py) */
 
 #if defined(TDCR_BOARD_QEMU)

@@ -51,8 +51,9 @@ typedef struct {
     bxcan_filter_t filter[28];                                     /* 0x240 */
 } bxcan_regs_t;
 
-/* 42 MHz APB1 / 3 = 14 MHz, 1 + 11 + 2 = 14 time quanta per bit: 1 Mbit/s, sample point 86 %. */
-#define BXCAN_BTR_1MBIT_42MHZ 0x001A0002u
+/* 40 MHz APB1 (from the HSE) / 2 = 20 MHz, 1 + 16 + 3 = 20 time quanta per bit: 1 Mbit/s,
+ * sample point 85 %, SJW 3, +-0.58 % clock tolerance (what can_timing_plan computes; docs/can.md). */
+#define BXCAN_BTR_1MBIT_40MHZ 0x022F0001u
 
 #ifndef BXCAN_RX_RING
 #define BXCAN_RX_RING 32u           /* frames between the interrupt and the main loop (power of 2) */

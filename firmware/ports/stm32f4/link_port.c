@@ -1,5 +1,6 @@
 /* The host link of the stm32f4 port: hal_serial_* backed by the USART or by CAN1 (LINK_PORT). */
 #include "ports/stm32f4/link_port.h"
+#include "ports/stm32f4/can_timing.h"
 
 #include "core/app.h"
 #include "core/can_serial.h"
@@ -12,9 +13,10 @@
 #include "ports/stm32f4/gpio.h"
 #include "ports/stm32f4/serial.h"
 
-/* The bit timing in can_bxcan.h is for APB1 = 42 MHz: SYSCLK 168 MHz / 4 (clock.c). */
-#define CAN_APB1_HZ 42000000u
-_Static_assert(BOARD_SYSCLK_HZ / 4u == CAN_APB1_HZ, "BXCAN_BTR_1MBIT_42MHZ assumes APB1 = 42 MHz");
+/* 1 Mbit/s, sample point as near 87.5 % as the clock allows with SJW >= 3 (docs/can.md). */
+#define CAN_BITRATE 1000000u
+#define CAN_SAMPLE_TARGET_PERMILLE 875u
+#define CAN_SJW_MIN 3u
 
 /* RAM is tight (16 KiB budget): the link not in use costs nothing. */
 static union {
@@ -55,8 +57,13 @@ static uint8_t stored_node(void)
 
 static bool start_can(const clock_tree_t *clocks)
 {
-    if (!clocks->pll_locked || clocks->apb1_hz != CAN_APB1_HZ) {
-        return false;  /* on the 16 MHz HSI 1 Mbit/s cannot be timed (4 quanta per bit) */
+    /* Only from the external clock: the HSI's 1 % (more over temperature) is beyond what any
+     * 1 Mbit/s bit timing tolerates, so such a node would fill a real bus with error frames. */
+    can_timing_t timing;
+    if (!clocks->from_hse ||
+        !can_timing_plan(clocks->apb1_hz, CAN_BITRATE, CAN_SAMPLE_TARGET_PERMILLE, CAN_SJW_MIN,
+                         &timing)) {
+        return false;
     }
     RCC->APB1ENR |= RCC_APB1ENR_CAN1;
     (void)RCC->APB1ENR;  /* the clock is on before the first register access */
@@ -69,7 +76,7 @@ static bool start_can(const clock_tree_t *clocks)
     hal_unique_id(uid);
     uint8_t node = stored_node();
     can_serial_init(&buffers.can, uid, node, CAN_CLASSIC_MAX_DATA, hal_micros());
-    if (!bxcan_init(node, BXCAN_BTR_1MBIT_42MHZ)) {
+    if (!bxcan_init(node, can_timing_btr(&timing))) {
         return false;
     }
     can_driver = bxcan_driver();

@@ -67,7 +67,7 @@ void tearDown(void)
 static void init_ok(void)
 {
     hardware_start();
-    TEST_ASSERT_TRUE(bxcan_init(NODE, BXCAN_BTR_1MBIT_42MHZ));
+    TEST_ASSERT_TRUE(bxcan_init(NODE, BXCAN_BTR_1MBIT_40MHZ));
     hardware_stop();
     fake.TSR = TSR_TME(0) | TSR_TME(1) | TSR_TME(2);  /* reset value: every mailbox empty */
 }
@@ -115,7 +115,7 @@ static void arrive(uint32_t rir, uint8_t dlc, uint32_t lo, uint32_t hi)
 static void test_init_sets_1_mbit_abom_request_order_and_leaves_init_mode(void)
 {
     init_ok();
-    TEST_ASSERT_EQUAL_HEX32(0x001A0002u, fake.BTR);
+    TEST_ASSERT_EQUAL_HEX32(0x022F0001u, fake.BTR);
     TEST_ASSERT_TRUE(fake.MCR & MCR_ABOM);
     TEST_ASSERT_TRUE(fake.MCR & MCR_TXFP);
     TEST_ASSERT_FALSE(fake.MCR & MCR_SLEEP);
@@ -158,7 +158,7 @@ static void test_filters_take_our_node_broadcast_and_host_service_frames_only(vo
 static void test_init_without_a_responding_peripheral_gives_up_and_stays_off(void)
 {
     /* QEMU: CAN registers read 0 and ignore writes, so INAK never comes. */
-    TEST_ASSERT_FALSE(bxcan_init(NODE, BXCAN_BTR_1MBIT_42MHZ));
+    TEST_ASSERT_FALSE(bxcan_init(NODE, BXCAN_BTR_1MBIT_40MHZ));
     fake.TSR = TSR_TME(0) | TSR_TME(1) | TSR_TME(2);
     can_driver_t d = bxcan_driver();
     can_frame_t f = {.id = fragment_id(NODE, CAN_NODE_HOST), .dlc = 8};

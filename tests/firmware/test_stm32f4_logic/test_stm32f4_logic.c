@@ -1,4 +1,5 @@
-/* Unity suite for the stm32f4 port's hardware-free logic: IWDG timing, reset causes, snprintf. */
+/* Unity suite for the stm32f4 port's hardware-free logic: IWDG timing, reset causes, snprintf,
+ * CAN bit timing. */
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
@@ -11,6 +12,7 @@
 #define PORT_FORMAT_KEEP_LIBC_NAMES
 #include "ports/stm32f4/format.c"
 #include "ports/stm32f4/watchdog_logic.c"
+#include "ports/stm32f4/can_timing.c"
 
 void setUp(void) {}
 void tearDown(void) {}
@@ -135,6 +137,46 @@ static void test_snprintf_copies_unknown_conversions_literally(void)
     TEST_ASSERT_EQUAL_STRING("50%", out);
 }
 
+static void test_can_timing_from_the_40_mhz_hse_clock_tree(void)
+{
+    /* 1 Mbit/s from APB1 = 40 MHz (HSE 8 MHz -> 160 MHz / 4): 2 clocks per quantum, 20 quanta,
+     * sample point 17/20 = 85 %, SJW 3 (docs/can.md works it out). */
+    can_timing_t t;
+    TEST_ASSERT_TRUE(can_timing_plan(40000000u, 1000000u, 875, 3, &t));
+    TEST_ASSERT_EQUAL_UINT16(2, t.prescaler);
+    TEST_ASSERT_EQUAL_UINT8(20, t.quanta);
+    TEST_ASSERT_EQUAL_UINT8(16, t.tseg1);
+    TEST_ASSERT_EQUAL_UINT8(3, t.tseg2);
+    TEST_ASSERT_EQUAL_UINT8(3, t.sjw);
+    TEST_ASSERT_EQUAL_UINT16(850, t.sample_permille);
+    TEST_ASSERT_EQUAL_HEX32(0x022F0001u, can_timing_btr(&t));
+    /* min(3 / (20 * 20), 3 / (2 * (13 * 20 - 3))) = min(0.75 %, 0.584 %) */
+    TEST_ASSERT_EQUAL_UINT32(5836, t.tolerance_ppm);
+}
+
+static void test_can_timing_of_the_old_hsi_tree_had_a_third_of_a_percent(void)
+{
+    /* The timing the port used on the HSI (42 MHz, 14 quanta 1 + 11 + 2, SJW 1): 0.357 %,
+     * less than the HSI's own 1 % at 25 C. */
+    TEST_ASSERT_EQUAL_UINT32(3571, can_timing_tolerance_ppm(14, 2, 1));
+    /* With SJW >= 3 from 42 MHz the best is 21 quanta, sample point 17/21 = 80.9 %. */
+    can_timing_t t;
+    TEST_ASSERT_TRUE(can_timing_plan(42000000u, 1000000u, 875, 3, &t));
+    TEST_ASSERT_EQUAL_UINT8(21, t.quanta);
+    TEST_ASSERT_EQUAL_UINT16(809, t.sample_permille);
+    TEST_ASSERT_EQUAL_UINT8(4, t.sjw);
+}
+
+static void test_can_timing_refuses_rates_it_cannot_make_exactly(void)
+{
+    can_timing_t t;
+    TEST_ASSERT_FALSE(can_timing_plan(40000000u, 3000000u, 875, 3, &t));   /* < 8 quanta */
+    TEST_ASSERT_FALSE(can_timing_plan(16000000u, 1000000u, 875, 5, &t));   /* SJW <= 4 */
+    TEST_ASSERT_FALSE(can_timing_plan(40000000u, 0u, 875, 3, &t));
+    TEST_ASSERT_TRUE(can_timing_plan(16000000u, 500000u, 875, 1, &t));     /* 16 quanta */
+    TEST_ASSERT_EQUAL_UINT16(875, t.sample_permille);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -146,5 +188,8 @@ int main(void)
     RUN_TEST(test_snprintf_truncates_and_reports_the_full_length);
     RUN_TEST(test_snprintf_floats_match_the_c_library_to_float_precision);
     RUN_TEST(test_snprintf_copies_unknown_conversions_literally);
+    RUN_TEST(test_can_timing_from_the_40_mhz_hse_clock_tree);
+    RUN_TEST(test_can_timing_of_the_old_hsi_tree_had_a_third_of_a_percent);
+    RUN_TEST(test_can_timing_refuses_rates_it_cannot_make_exactly);
     return UNITY_END();
 }
