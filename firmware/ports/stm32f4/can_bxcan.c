@@ -44,6 +44,8 @@ typedef struct {
 static struct {
     bool running;
     bool bus_off;
+    volatile uint32_t bus_off_irqs;   /* bus-offs the error interrupt saw (written there only) */
+    uint32_t bus_off_irqs_seen;       /* how many of them the main loop has handled           */
     rx_entry_t ring[BXCAN_RX_RING];
     volatile uint32_t head;         /* written by the interrupt only   */
     volatile uint32_t tail;         /* written by the main loop only   */
@@ -163,6 +165,10 @@ void bxcan_tx_isr(void)
 
 void bxcan_sce_isr(void)
 {
+    /* Latched here, so a bus-off that ABOM ends before the main loop looks is still seen. */
+    if (CAN->ESR & ESR_BOFF) {
+        drv.bus_off_irqs = drv.bus_off_irqs + 1u;
+    }
     CAN->MSR = MSR_ERRI;   /* rc_w1; the other writable MSR bits are rc_w1 too and stay as they are */
 }
 
@@ -222,28 +228,45 @@ can_driver_t bxcan_driver(void)
     return d;
 }
 
+/* Abort every mailbox still pending: the transport restarts each partly sent frame from its
+ * first fragment; a mailbox holding a frame's *end* fragment held the rest of a frame the
+ * transport has already let go of, which is lost: counted. */
+static void abort_pending_mailboxes(void)
+{
+    uint32_t tsr = CAN->TSR;
+    for (unsigned mb = 0; mb < 3; mb++) {
+        if (!(tsr & TSR_TME(mb))) {
+            can_id_fields_t f;
+            if (can_id_unpack(CAN->tx[mb].TIR >> XIR_ID_SHIFT, &f) && !f.service &&
+                f.kind == CAN_KIND_END) {
+                drv.stats.tx_frames_lost++;
+            }
+            CAN->TSR = TSR_ABRQ(mb);
+            drv.stats.tx_aborted++;
+        }
+    }
+}
+
 bool bxcan_poll(void)
 {
     if (!drv.running) {
         return false;
     }
     bool off = (CAN->ESR & ESR_BOFF) != 0;
-    if (off && !drv.bus_off) {
+    uint32_t irqs = drv.bus_off_irqs;
+    uint32_t unseen = irqs - drv.bus_off_irqs_seen;
+    drv.bus_off_irqs_seen = irqs;
+    if ((off || unseen > 0) && !drv.bus_off) {
+        /* Counted once per bus-off, whether this poll or the interrupt saw it first. */
         drv.bus_off = true;
-        drv.stats.bus_off_events++;
-        return false;
+        drv.stats.bus_off_events += unseen > 0 ? unseen : 1u;
+    } else if (drv.bus_off && unseen > 1) {
+        drv.stats.bus_off_events += unseen - 1u;   /* more while we were already off */
     }
     if (!off && drv.bus_off) {
-        /* ABOM brought us back. Mailboxes still hold fragments from before; abort them so the
-         * transport's restart sends each partly sent frame whole, in order. */
+        /* ABOM brought us back (perhaps before this poll even saw the bus-off). */
         drv.bus_off = false;
-        uint32_t tsr = CAN->TSR;
-        for (unsigned mb = 0; mb < 3; mb++) {
-            if (!(tsr & TSR_TME(mb))) {
-                CAN->TSR = TSR_ABRQ(mb);
-                drv.stats.tx_aborted++;
-            }
-        }
+        abort_pending_mailboxes();
         return true;
     }
     return false;

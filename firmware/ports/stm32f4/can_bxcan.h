@@ -71,6 +71,7 @@ typedef struct {
     uint32_t rx_overruns;          /* FIFO0 overruns (FOVR0): the hardware lost a frame       */
     uint32_t bus_off_events;       /* times the controller went bus-off                       */
     uint32_t tx_aborted;           /* mailboxes aborted after a bus-off recovery              */
+    uint32_t tx_frames_lost;       /* of them, frames whose end fragment was aborted: lost    */
 } bxcan_stats_t;
 
 /* Enter initialization, set 1 Mbit/s (btr), automatic bus-off recovery (ABOM), transmit in
@@ -92,12 +93,15 @@ void bxcan_rx0_isr(void);
  * is to wake the main loop from WFI so the next fragments follow at once, not a SysTick later. */
 void bxcan_tx_isr(void);
 
-/* Body of CAN1_SCE_IRQHandler: the controller went bus-off. Only acknowledges it (wakes the
- * main loop, whose bxcan_poll() counts it and handles the recovery). */
+/* Body of CAN1_SCE_IRQHandler: the controller went bus-off. Latches it (so a bus-off and its
+ * recovery between two main-loop passes is not missed) and acknowledges it; bxcan_poll() counts
+ * it and handles the recovery. Integers only. */
 void bxcan_sce_isr(void);
 
-/* Main loop: watch for bus-off; true once when the controller is back on the bus after one
- * (pending mailboxes were aborted: call can_serial_restart_partial()). */
+/* Main loop: watch for bus-off (latched by the interrupt, or seen in ESR); true once when the
+ * controller is back on the bus after one (pending mailboxes were aborted: call
+ * can_serial_restart_partial(), which resends each partly sent frame whole; frames whose end
+ * fragment was aborted are counted in tx_frames_lost). */
 bool bxcan_poll(void);
 
 const bxcan_stats_t *bxcan_stats(void);

@@ -142,6 +142,6 @@ void hal_link_counters(hal_link_counters_t *out)
     if (state == LINK_ON_CAN) {
         const bxcan_stats_t *bus = bxcan_stats();
         out->can_errors = can_serial_frames_lost(&buffers.can) + bus->rx_overruns +
-                          bus->rx_ring_full + bus->bus_off_events;
+                          bus->rx_ring_full + bus->bus_off_events + bus->tx_frames_lost;
     }
 }

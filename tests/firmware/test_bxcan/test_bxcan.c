@@ -252,6 +252,55 @@ static void test_bus_off_stops_sending_and_recovery_aborts_mailboxes_once(void)
     TEST_ASSERT_TRUE(d.send(d.ctx, &f));
 }
 
+static can_frame_t fragment(uint8_t counter, can_kind_t kind)
+{
+    can_id_fields_t f = {.priority = CAN_PRIORITY_SETPOINT, .source = NODE,
+                         .destination = CAN_NODE_HOST, .kind = kind, .counter = counter};
+    return (can_frame_t){.id = can_id_pack(&f), .dlc = 8};
+}
+
+static void test_a_bus_off_and_its_recovery_between_two_polls_is_seen_by_the_interrupt(void)
+{
+    init_ok();
+    can_driver_t d = bxcan_driver();
+    can_frame_t f = fragment(1, CAN_KIND_MIDDLE);
+    fake.TSR = TSR_TME(0) | TSR_TME(1) | TSR_TME(2);
+    TEST_ASSERT_TRUE(d.send(d.ctx, &f));        /* mailbox 0 pending */
+    fake.TSR = TSR_TME(1) | TSR_TME(2);
+    /* Bus-off: the error interrupt runs; ABOM brings the node back before the main loop polls. */
+    fake.ESR = ESR_BOFF;
+    bxcan_sce_isr();
+    fake.ESR = 0;
+    TEST_ASSERT_TRUE(bxcan_poll());             /* the recovery: restart the partial frame */
+    TEST_ASSERT_EQUAL_UINT32(1, bxcan_stats()->bus_off_events);
+    TEST_ASSERT_EQUAL_UINT32(1, bxcan_stats()->tx_aborted);
+    TEST_ASSERT_EQUAL_UINT32(0, bxcan_stats()->tx_frames_lost);   /* a middle: resent whole */
+    TEST_ASSERT_EQUAL_HEX32(TSR_ABRQ(0), fake.TSR);
+    TEST_ASSERT_FALSE(bxcan_poll());
+    TEST_ASSERT_EQUAL_UINT32(1, bxcan_stats()->bus_off_events);
+}
+
+static void test_an_aborted_end_fragment_counts_its_frame_lost_and_a_poll_seen_bus_off_once(void)
+{
+    init_ok();
+    can_driver_t d = bxcan_driver();
+    can_frame_t end = fragment(3, CAN_KIND_END), start = fragment(0, CAN_KIND_START);
+    fake.TSR = TSR_TME(0) | TSR_TME(1) | TSR_TME(2);
+    TEST_ASSERT_TRUE(d.send(d.ctx, &end));      /* mailbox 0: the end of a frame let go of */
+    fake.TSR = TSR_TME(1) | TSR_TME(2);
+    TEST_ASSERT_TRUE(d.send(d.ctx, &start));    /* mailbox 1: the start of the next one */
+    fake.TSR = TSR_TME(2);
+    fake.ESR = ESR_BOFF;
+    bxcan_sce_isr();                            /* the interrupt and the poll both see it */
+    TEST_ASSERT_FALSE(bxcan_poll());
+    TEST_ASSERT_EQUAL_UINT32(1, bxcan_stats()->bus_off_events);
+    fake.ESR = 0;
+    TEST_ASSERT_TRUE(bxcan_poll());
+    TEST_ASSERT_EQUAL_UINT32(2, bxcan_stats()->tx_aborted);
+    TEST_ASSERT_EQUAL_UINT32(1, bxcan_stats()->tx_frames_lost);
+    TEST_ASSERT_EQUAL_UINT32(1, bxcan_stats()->bus_off_events);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -263,5 +312,7 @@ int main(void)
     RUN_TEST(test_interrupt_rings_frames_in_order_and_the_main_loop_reads_them);
     RUN_TEST(test_a_full_ring_and_a_fifo_overrun_are_counted_not_fatal);
     RUN_TEST(test_bus_off_stops_sending_and_recovery_aborts_mailboxes_once);
+    RUN_TEST(test_a_bus_off_and_its_recovery_between_two_polls_is_seen_by_the_interrupt);
+    RUN_TEST(test_an_aborted_end_fragment_counts_its_frame_lost_and_a_poll_seen_bus_off_once);
     return UNITY_END();
 }
