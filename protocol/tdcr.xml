@@ -118,6 +118,9 @@
       <entry value="4" name="TDCR_RESET_CAUSE_PIN">
         <description>The reset pin or button.</description>
       </entry>
+      <entry value="5" name="TDCR_RESET_CAUSE_FAULT">
+        <description>A CPU fault reset the controller: the stack ran into its guard region (a stack overflow) or another HardFault. The fault handler cut the PWM outputs and the driver enable line before the reset. Remedy: report it with the firmware version (unless it was the test command MAV_CMD_TDCR_TEST_STACK_OVERFLOW).</description>
+      </entry>
     </enum>
     <enum name="TDCR_HOME_METHOD">
       <description>How MAV_CMD_TDCR_HOME references the actuator positions.</description>
@@ -182,6 +185,16 @@
       <entry value="31190" name="MAV_CMD_TDCR_TEST_HANG" hasLocation="false" isDestination="false">
         <description>TEST ONLY: stop servicing the hardware watchdog and spin in the main loop, to prove that the watchdog resets a hung controller. Refused with MAV_RESULT_UNSUPPORTED unless the firmware was built with TDCR_ENABLE_TEST_COMMANDS (TDCR_BUILD_FLAGS_TEST_COMMANDS), and with MAV_RESULT_DENIED unless the state is DISARMED and param1 holds the magic value. After the reset TDCR_CONTROLLER_STATUS.reset_cause is TDCR_RESET_CAUSE_HW_WATCHDOG.</description>
         <param index="1" label="Magic" minValue="0" maxValue="65535" increment="1">Must be 4711, so that a stray command cannot hang a controller.</param>
+        <param index="2" reserved="true" default="0"/>
+        <param index="3" reserved="true" default="0"/>
+        <param index="4" reserved="true" default="0"/>
+        <param index="5" reserved="true" default="0"/>
+        <param index="6" reserved="true" default="0"/>
+        <param index="7" reserved="true" default="0"/>
+      </entry>
+      <entry value="31191" name="MAV_CMD_TDCR_TEST_STACK_OVERFLOW" hasLocation="false" isDestination="false">
+        <description>TEST ONLY: overflow the stack on purpose (after the ACK has left), to prove that the stack guard cuts the outputs at once and resets the controller; after the reset TDCR_CONTROLLER_STATUS.reset_cause is TDCR_RESET_CAUSE_FAULT. Refused with MAV_RESULT_UNSUPPORTED unless the firmware was built with TDCR_ENABLE_TEST_COMMANDS on a board with a stack guard (stm32f4), with MAV_RESULT_DENIED unless param1 holds the magic value. Accepted while ARMED (from the commander), to show the outputs cut.</description>
+        <param index="1" label="Magic" minValue="0" maxValue="65535" increment="1">Must be 4711, so that a stray command cannot reset a controller.</param>
         <param index="2" reserved="true" default="0"/>
         <param index="3" reserved="true" default="0"/>
         <param index="4" reserved="true" default="0"/>

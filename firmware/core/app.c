@@ -69,6 +69,12 @@ void app_poll(void)
     }
     uint64_t now = control_now_us(&n->control);
     telemetry_service(n, now);
+    if (n->stack_overflow_pending && transport_pending(&n->transport) == 0) {
+        n->stack_overflow_pending = false;
+        if (!hal_test_stack_overflow()) {
+            events_post(EVENT_WARNING, "no stack guard on this board");
+        }
+    }
     if (n->reboot_pending && (transport_pending(&n->transport) == 0 || now >= n->reboot_at_us)) {
         app_options_t options = n->storage.options;
         hal_reboot();

@@ -38,7 +38,9 @@ _Static_assert((int)CTRL_BOOT == (int)TDCR_CONTROLLER_STATE_BOOT &&
 _Static_assert((int)HOME_END_STOP == (int)TDCR_HOME_METHOD_END_STOP &&
                    (int)HOME_CURRENT == (int)TDCR_HOME_METHOD_CURRENT,
                "home methods");
-_Static_assert((int)HAL_RESET_HW_WATCHDOG == (int)TDCR_RESET_CAUSE_HW_WATCHDOG, "reset causes");
+_Static_assert((int)HAL_RESET_HW_WATCHDOG == (int)TDCR_RESET_CAUSE_HW_WATCHDOG &&
+                   (int)HAL_RESET_FAULT == (int)TDCR_RESET_CAUSE_FAULT,
+               "reset causes");
 
 #define TEST_HANG_MAGIC 4711
 #define FOREIGN_SETPOINT_NOTICE_US 1000000   /* one STATUSTEXT a second about foreign setpoints */
@@ -260,6 +262,16 @@ static uint8_t run_command(node_t *n, uint16_t command, const float p[7], sender
             return MAV_RESULT_DENIED;
         }
         n->hung = true;
+        return MAV_RESULT_ACCEPTED;
+#else
+        return MAV_RESULT_UNSUPPORTED;
+#endif
+    case MAV_CMD_TDCR_TEST_STACK_OVERFLOW:
+#ifdef TDCR_ENABLE_TEST_COMMANDS
+        if (p[0] != (float)TEST_HANG_MAGIC) {
+            return MAV_RESULT_DENIED;
+        }
+        n->stack_overflow_pending = true;   /* after the ACK has left (app.c) */
         return MAV_RESULT_ACCEPTED;
 #else
         return MAV_RESULT_UNSUPPORTED;

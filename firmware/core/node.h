@@ -26,6 +26,7 @@ typedef struct node {
     bool reboot_pending;             /* reboot once the ACK has left                            */
     uint64_t reboot_at_us;
     bool hung;                       /* test-only: the main loop stopped                        */
+    bool stack_overflow_pending;     /* test-only: overflow the stack once the ACK has left      */
 } node_t;
 
 #endif /* TDCR_CORE_NODE_H */

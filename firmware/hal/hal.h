@@ -96,7 +96,13 @@ typedef enum {
     HAL_RESET_SOFTWARE = 2,
     HAL_RESET_HW_WATCHDOG = 3,
     HAL_RESET_PIN = 4,
+    HAL_RESET_FAULT = 5,     /* a CPU fault (e.g. the stack hit its guard); outputs cut first */
 } hal_reset_cause_t;
+
+/* TEST ONLY (TDCR_ENABLE_TEST_COMMANDS): overflow the stack on purpose, to prove the guard cuts
+ * the outputs and resets with HAL_RESET_FAULT. Returns false at once where the port has no
+ * guard to prove (it does not return where it has one). */
+bool hal_test_stack_overflow(void);
 
 /* Cause of the last reset, read once at boot (e.g. from RCC_CSR on STM32). */
 hal_reset_cause_t hal_reset_cause(void);

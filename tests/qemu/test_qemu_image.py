@@ -146,6 +146,48 @@ def test_hung_loop_is_reset_by_the_watchdog_stand_in(qemu):
         assert status.fault_flags & protocol.TDCR_FAULT_HW_WATCHDOG_RESET
 
 
+def test_a_stack_overflow_hits_the_guard_cuts_the_outputs_and_resets_with_its_cause(qemu, capsys):
+    # The test-only command recurses until the stack reaches its 512-byte MPU guard, while the
+    # controller is ARMED and holding (outputs driven). The fault handler cuts the outputs and
+    # resets; the next boot reports the cause and how many outputs it found driven and cut.
+    provision_as_segment_0(qemu)
+    code, out, err = tdcr(qemu, capsys, "home", "--method", "end-stop", "--timeout", "10")
+    assert code == 0, err + out
+    with RobotLink.connect([qemu.connection], timeout=5.0) as link:
+        controller = link.controllers[0]
+        link.arm()
+        # Driven: streaming a target 5 mm shorter for the first cable, so the PID drives it.
+        segment = controller.segments[0].segment
+        state = wait_for(lambda: link.telemetry.newest_cable_states().get(segment), 5.0, "cable state")
+        target = [state.length[0] - 0.005, state.length[1], state.length[2]]
+        deadline = time.monotonic() + 5.0
+        driven = None
+        while driven is None and time.monotonic() < deadline:
+            link.send_setpoint(segment, controller.clock.map.to_controller_us(time.monotonic() + 0.1), target)
+            time.sleep(0.05)
+            c = link.telemetry.newest_cable_states().get(segment)
+            driven = c if c is not None and any(p != 0 for p in c.pwm) else None
+        assert driven is not None, "no output was driven"
+        assert driven.state == protocol.TDCR_CONTROLLER_STATE_ARMED
+        faulted_at = time.monotonic()
+        controller.commands.send(protocol.MAV_CMD_TDCR_TEST_STACK_OVERFLOW, [TEST_HANG_MAGIC])
+
+        def rebooted():
+            status = link.telemetry.statuses.get(controller.component_id)
+            return status if status.reset_cause == protocol.TDCR_RESET_CAUSE_FAULT else None
+
+        status = wait_for(rebooted, 5.0, "a reset by the fault after the overflow")
+        assert time.monotonic() - faulted_at < 3.0
+        notice = wait_for(lambda: [e for e in link.telemetry.messages_since(faulted_at)
+                                   if "reset by a CPU fault" in e.text], 5.0, "the fault's report")[0]
+        cut, left = map(int, re.search(r"(\d+) driven outputs cut, (\d+) left", notice.text).groups())
+        assert cut >= 1 and left == 0, notice.text
+        after = wait_for(lambda: (c := link.telemetry.newest_cable_states().get(segment))
+                         and c.received > faulted_at + 0.2 and c, 5.0, "cable state after the reset")
+        assert all(p == 0 for p in after.pwm) and after.state != protocol.TDCR_CONTROLLER_STATE_ARMED
+        assert not status.fault_flags & protocol.TDCR_FAULT_HW_WATCHDOG_RESET
+
+
 def test_can_link_that_cannot_start_falls_back_to_the_serial_port(qemu):
     # LINK_PORT 1 asks for the host link on CAN. QEMU stubs the bxCAN, so it never leaves
     # initialization: the board must say so and stay reachable on its USART, not go silent.

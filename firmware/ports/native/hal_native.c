@@ -112,6 +112,12 @@ bool hal_tick_start(uint32_t period_us)
 
 static uint32_t lock_depth;
 
+/* No stack guard to prove here (an overflow of a host process is the OS's business). */
+bool hal_test_stack_overflow(void)
+{
+    return false;
+}
+
 uint32_t hal_lock(void)
 {
     return lock_depth++;

@@ -286,6 +286,12 @@ bool hal_tick_start(uint32_t period_us)
     return false;
 }
 
+/* No stack guard to prove here (an overflow of a host process is the OS's business). */
+bool hal_test_stack_overflow(void)
+{
+    return false;
+}
+
 uint32_t hal_lock(void)
 {
     return 0;

@@ -43,16 +43,45 @@ void actuators_init(const clock_tree_t *clocks)
 #endif
 }
 
+/* The duty last commanded per channel (integers: read from the fault handler). */
+static volatile int16_t commanded[HAL_MAX_CHANNELS];
+
 void hal_pwm_set(uint8_t channel, int16_t duty)
 {
     if (channel >= HAL_MAX_CHANNELS) {
         return;
     }
+    commanded[channel] = duty;
 #if BOARD_SIMULATED_PLANT
     plant_catch_up();
     plant_set_duty(&plant, channel, duty);
 #endif
     motor_set(channel, duty);
+}
+
+uint8_t actuators_driven(void)
+{
+#if BOARD_SIMULATED_PLANT
+    /* QEMU's timers are stubs that read 0: the simulated actuators' duty is the output. */
+    uint8_t driven = 0;
+    for (uint8_t ch = 0; ch < HAL_MAX_CHANNELS; ch++) {
+        driven = (uint8_t)(driven + (commanded[ch] != 0));
+    }
+    return driven;
+#else
+    return motor_driven_count();
+#endif
+}
+
+void actuators_cut(void)
+{
+    motor_all_off();
+    for (uint8_t ch = 0; ch < HAL_MAX_CHANNELS; ch++) {
+        commanded[ch] = 0;
+#if BOARD_SIMULATED_PLANT
+        plant.act[ch].duty = 0.0;   /* QEMU only: the emulated motors stop with the PWM */
+#endif
+    }
 }
 
 uint16_t hal_encoder_count(uint8_t channel)

@@ -1,5 +1,6 @@
 /* Entry point of the stm32f4 port: the core's main loop, sleeping until the next interrupt. */
 #include "core/app.h"
+#include "core/events.h"
 #include "ports/stm32f4/board.h"
 #include "ports/stm32f4/reset.h"
 #include "ports/stm32f4/clock.h"
@@ -37,6 +38,11 @@ int main(void)
     reset_capture_cause();
     app_init(APP_OPTIONS);   /* calls hal_init; parameters come from flash (set by the host) */
     link_port_start();       /* USART or CAN, as LINK_PORT says */
+    uint8_t driven_before, driven_after;
+    if (reset_fault_outputs(&driven_before, &driven_after)) {
+        events_post(EVENT_ERROR, "reset by a CPU fault: %u driven outputs cut, %u left",
+                    (unsigned)driven_before, (unsigned)driven_after);
+    }
     const node_t *n = app_instance();
     for (;;) {
         app_poll();

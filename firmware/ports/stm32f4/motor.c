@@ -92,3 +92,12 @@ void motor_all_off(void)
         channels[ch].timer->CCR[channels[ch].compare] = 0;
     }
 }
+
+uint8_t motor_driven_count(void)
+{
+    uint8_t driven = 0;
+    for (uint8_t ch = 0; ch < HAL_MAX_CHANNELS; ch++) {
+        driven = (uint8_t)(driven + (channels[ch].timer->CCR[channels[ch].compare] != 0));
+    }
+    return driven;
+}

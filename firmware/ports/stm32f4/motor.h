@@ -17,4 +17,7 @@ void motor_set(uint8_t channel, int16_t duty);
 /* All outputs to 0 with plain register writes: safe from fault handlers and interrupts. */
 void motor_all_off(void);
 
+/* How many channels have a nonzero compare value now (read back from the timers). */
+uint8_t motor_driven_count(void);
+
 #endif /* TDCR_STM32F4_MOTOR_H */

@@ -5,6 +5,7 @@
 #include "ports/stm32f4/board.h"
 #include "ports/stm32f4/regs.h"
 #include "ports/stm32f4/reset.h"
+#include "ports/stm32f4/mpu.h"
 
 /* Linker script symbols (stm32f4_sections.ld). */
 extern uint32_t _sstack, _estack;
@@ -26,9 +27,9 @@ void CAN1_SCE_IRQHandler(void);
 /* Exceptions and interrupts the port does not use end in Default_Handler, which treats them
  * as a fault: an unexpected interrupt means the firmware is not what we think it is. */
 void NMI_Handler(void) __attribute__((weak, alias("Default_Handler")));
-void MemManage_Handler(void) __attribute__((weak, alias("Default_Handler")));
-void BusFault_Handler(void) __attribute__((weak, alias("Default_Handler")));
-void UsageFault_Handler(void) __attribute__((weak, alias("Default_Handler")));
+void MemManage_Handler(void) __attribute__((weak, alias("HardFault_Handler")));
+void BusFault_Handler(void) __attribute__((weak, alias("HardFault_Handler")));
+void UsageFault_Handler(void) __attribute__((weak, alias("HardFault_Handler")));
 void SVC_Handler(void) __attribute__((weak, alias("Default_Handler")));
 void DebugMon_Handler(void) __attribute__((weak, alias("Default_Handler")));
 void PendSV_Handler(void) __attribute__((weak, alias("Default_Handler")));
@@ -96,17 +97,27 @@ void Reset_Handler(void)
         *dst++ = 0;
     }
     paint_stack();
+    mpu_guard_stack();
     main();
     for (;;) {
     }
 }
 
-/* A fault leaves the CPU in an unknown state: stop the actuators and reset. On silicon the reset
- * reports SOFTWARE (the IWDG would reset a handler that hangs here anyway); the core then boots
- * disarmed and the host sees the reset cause and the missing heartbeats. */
-void HardFault_Handler(void)
+/* A fault leaves the CPU in an unknown state: stop the actuators and reset, reporting
+ * HAL_RESET_FAULT. The stack may be what failed (an overflow into the MPU guard, mpu.c), so the
+ * handler first moves the stack pointer to the top of the stack (nothing on the stack is needed
+ * any more), then cuts the outputs: the PWM and the drivers' enable line are off within
+ * microseconds of the fault, not when the watchdog fires. */
+__attribute__((noreturn, used)) static void fault_cut_and_reset(void)
 {
-    reset_now(HAL_RESET_UNKNOWN);
+    reset_now(HAL_RESET_FAULT);
+}
+
+__attribute__((naked)) void HardFault_Handler(void)
+{
+    __asm volatile("ldr r0, =_estack\n\t"
+                   "msr msp, r0\n\t"
+                   "b fault_cut_and_reset\n\t");
 }
 
 void Default_Handler(void)

@@ -12,6 +12,12 @@
 ENTRY(Reset_Handler)
 
 STACK_BYTES = 4096;
+/* The lowest 512 bytes of the stack are the guard: no access (the MPU, ports/stm32f4/mpu.c), so
+ * an overflow faults on its first push into it, and the fault handler, which the MPU lets use
+ * the guard (HFNMIENA = 0), cuts the outputs. 512 B: larger than any single stack frame of the
+ * firmware (the largest, a MAVLink frame buffer beside a message, is under 600 B only in
+ * functions that start well above the guard: tests/qemu measures the deepest use). */
+STACK_GUARD_BYTES = 512;
 
 SECTIONS
 {
@@ -35,8 +41,9 @@ SECTIONS
 
     .stack (NOLOAD) :
     {
-        . = ALIGN(8);
+        . = ALIGN(512);   /* the MPU region's base is a multiple of its size */
         _sstack = .;
+        _stack_guard = .;
         . = . + STACK_BYTES;
         . = ALIGN(8);
         _estack = .;
