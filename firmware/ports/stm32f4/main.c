@@ -28,9 +28,14 @@ static const app_options_t emulator_options = {emulator_overrides, 1};
  * millisecond late. */
 static void sleep_until_interrupt(const node_t *n)
 {
+#ifdef TDCR_TICK_FROM_MAIN_LOOP
+    (void)n;
+    wait_for_interrupt();   /* the previous design under QEMU: SysTick ended every sleep */
+#else
     if (n->tick_from_interrupt) {
         wait_for_interrupt();
     }
+#endif
 }
 
 int main(void)

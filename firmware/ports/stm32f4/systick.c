@@ -34,6 +34,12 @@ static uint32_t ms_until_tick;
 
 bool hal_tick_start(uint32_t period_us)
 {
+#ifdef TDCR_TICK_FROM_MAIN_LOOP
+    /* Bench only (env qemu_main_loop_tick): the previous design, the tick run by the main loop
+     * between link passes, so make bench can compare its start lateness with this one's. */
+    (void)period_us;
+    return false;
+#endif
     if (period_us == 0 || period_us % 1000u != 0) {
         return false;   /* SysTick counts whole milliseconds: the main loop runs such a tick */
     }
