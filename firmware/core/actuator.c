@@ -122,7 +122,7 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
 {
     const actuator_config_t *cfg = &act->config;
     float goal = clampf(target_mm, cfg->min_mm, cfg->max_mm);
-    if (!isfinite(goal) || !isfinite(target_velocity_mm_s)) {
+    if (!isfinite(goal + target_velocity_mm_s)) {   /* either non-finite (or absurd) */
         goal = act->reference_mm;   /* never chase a non-finite target: hold */
         target_velocity_mm_s = 0.0f;
     }

@@ -18,8 +18,10 @@ float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
                  float setpoint_velocity_mm_s, float measurement_mm,
                  float measurement_velocity_mm_s, float dt_s)
 {
-    if (!isfinite(setpoint_mm) || !isfinite(setpoint_velocity_mm_s) ||
-        !isfinite(measurement_mm) || !isfinite(measurement_velocity_mm_s) || !(dt_s > 0.0f)) {
+    /* One test for every input: a NaN or an infinity anywhere makes the sum non-finite (and
+     * finite values so large that their sum overflows are nonsense too). */
+    float inputs = setpoint_mm + setpoint_velocity_mm_s + measurement_mm + measurement_velocity_mm_s;
+    if (!isfinite(inputs) || !(dt_s > 0.0f)) {
         pid_reset(pid);
         return 0.0f;
     }
@@ -29,8 +31,11 @@ float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
     /* D on the measurement's velocity, as the encoder times it from its edges: differencing
      * 1 kHz positions of a 20 counts/mm encoder gives 0 or 50 mm/s spikes at creeping speeds.
      * Damping the measurement, not the error, gives no kick on a setpoint step. */
-    float rc = cfg->d_cutoff_hz > 0.0f ? 1.0f / (6.2831853f * cfg->d_cutoff_hz) : 0.0f;
-    float alpha = dt_s / (dt_s + rc);
+    if (cfg->d_cutoff_hz != pid->rc_for_cutoff_hz) {   /* once per configuration, not per tick */
+        pid->rc_for_cutoff_hz = cfg->d_cutoff_hz;
+        pid->rc_s = cfg->d_cutoff_hz > 0.0f ? 1.0f / (6.2831853f * cfg->d_cutoff_hz) : 0.0f;
+    }
+    float alpha = dt_s / (dt_s + pid->rc_s);
     pid->derivative += alpha * (measurement_velocity_mm_s - pid->derivative);
 
     float feedforward = cfg->kff * setpoint_velocity_mm_s;

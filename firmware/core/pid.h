@@ -23,6 +23,8 @@ typedef struct {
     float integral;         /* integral term in duty units (already multiplied by ki)       */
     float derivative;       /* the measured velocity, low-pass filtered, mm/s                */
     float last_output;
+    float rc_s;             /* the derivative filter's time constant, for rc_for_cutoff_hz   */
+    float rc_for_cutoff_hz;
 } pid_state_t;
 
 /* Clear integrator, derivative and slew history; call on arming and whenever control resumes. */
