@@ -20,7 +20,7 @@ from tdcr.link import RobotLink
 from tdcr.motion import KinematicModel
 from tdcr.robot import load_robot
 
-TEST_HANG_MAGIC = 4711  # firmware/core/link.c: the test command's safety argument
+TEST_HANG_MAGIC = 4711  # firmware/core/dispatch.c: the test commands' safety argument
 
 
 def tdcr(qemu, capsys, command: str, *argv) -> tuple[int, str, str]:
