@@ -108,7 +108,7 @@ def test_the_wheel_carries_the_generated_files_and_the_robots(installed):
             "tdcr/robots/extended.toml", "tdcr/cli/__init__.py"} <= names
     assert not [n for n in names if n.startswith(("tests/", "host/", "build/")) or "__pycache__" in n]
     # The packaged table is the firmware's own, as the checkout reads it from the sources.
-    assert [p["name"] for p in table["params"]] == [p.name for p in paramtable.table()]
+    assert [p["name"] for p in table["params"]] == list(paramtable.table())
     assert table["params"][0]["name"] == "SYSID"
 
 
