@@ -72,7 +72,7 @@ def test_a_changed_description_rewrites_only_the_files_it_touches(built):
 def test_a_changed_enum_value_changes_the_hash(built, tmp_path):
     out, xml = built
     bad = tmp_path / "tdcr.xml"
-    bad.write_text(xml.read_text().replace('value="4" name="TDCR_RESET_CAUSE_PIN"', 'value="5" name="TDCR_RESET_CAUSE_PIN"'))
+    bad.write_text(xml.read_text().replace('value="4" name="TDCR_RESET_CAUSE_PIN"', 'value="6" name="TDCR_RESET_CAUSE_PIN"'))
     assert generate("--out", tmp_path / "out", "--xml", bad).returncode == 0
     assert (tmp_path / "out" / "c" / "tdcr_dialect.h").read_text() != (out / "c" / "tdcr_dialect.h").read_text()
 
