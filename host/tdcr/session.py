@@ -699,7 +699,9 @@ def _loop_health(status) -> dict | None:
     if status is None:
         return None
     return {"period_us": status.loop_period, "tick_avg_us": status.loop_time_avg,
-            "tick_max_us": status.loop_time_max, "setpoints_accepted": status.setpoints_accepted,
+            "tick_max_us": status.loop_time_max, "late_p99_us": status.tick_late_p99,
+            "late_max_us": status.tick_late_max, "ticks_missed": status.ticks_missed,
+            "setpoints_accepted": status.setpoints_accepted,
             "setpoints_rejected": status.setpoints_rejected, "setpoints_dropped": status.setpoints_dropped,
             "reset_cause": protocol.enum_name("TDCR_RESET_CAUSE", status.reset_cause)}
 

@@ -218,7 +218,9 @@ def run_status(args) -> int:
             print("  loop: no TDCR_CONTROLLER_STATUS received")
         else:
             print(f"  loop: tick avg {_microseconds(loop['tick_avg_us'])}, max {_microseconds(loop['tick_max_us'])} "
-                  f"of {loop['period_us']} us; setpoints {loop['setpoints_accepted']} accepted, "
+                  f"of {loop['period_us']} us; start late p99 {loop['late_p99_us']} us, max "
+                  f"{loop['late_max_us']} us, {loop['ticks_missed']} missed")
+            print(f"  setpoints {loop['setpoints_accepted']} accepted, "
                   f"{loop['setpoints_rejected']} rejected, {loop['setpoints_dropped']} dropped (late or queue "
                   f"full); last reset {loop['reset_cause']}")
         print(f"  {_loss_line(entry['losses'])}")
