@@ -54,7 +54,7 @@ def _plant_travel_mm(state, link, run) -> tuple[subprocess.CompletedProcess, flo
 
 @pytest.mark.parametrize("rows, words", [
     ("t,kappa1,phi1\n0,0,0\n5,9.0,0\n", ["row 3", "curvature 9 1/m exceeds max_curvature 7.143"]),
-    ("t,kappa1,phi1,s1\n0,0,0,0.22\n5,1.0,0,0.19\n", ["row 3", "length s = 0.19 m", "fixed at 0.22 m"]),
+    ("t,kappa1,phi1,s1\n0,0,0,0.22\n5,1.0,0,0.19\n", ["row 3", "length s = 0.19 m", "0.22 m backbone 30.0 mm short"]),
 ])
 def test_play_refuses_arcs_beyond_the_robot_before_arming(homed_prototype, tmp_path, rows, words):
     plan = tmp_path / "arcs.csv"

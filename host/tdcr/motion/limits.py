@@ -16,13 +16,18 @@ from typing import Sequence
 import numpy as np
 
 from tdcr.errors import MotionError
-from tdcr.kinematics import Arc, bends_from_cables, cable_lengths
+from tdcr.kinematics import Arc, bend_from_cables, bends_from_cables
+from tdcr.kinematics.common import tendon_path_length
 from tdcr.motion.model import KinematicModel
 from tdcr.motion.trajectory import Trajectory
 
-# Cables more than this off the lengths of the shape they imply are slack or crushing the
-# backbone (an inextensible segment cannot shorten): a bad plan, never rounding or encoder noise.
-CONSISTENCY_TOLERANCE = 0.5e-3  # m
+# An inextensible segment cannot shorten: a segment's own cables all shorter (on average) than
+# its shape needs pull it together. A little of that is pretension, which the calibration
+# motion uses to take up stretch (docs/calibration.md: bends pretension by half a pull, at most
+# 4.6 mm); more crushes the backbone (a file's s = 0.19 m on a 0.22 m segment: 30 mm). Cables
+# longer than the shape are slack and hold nothing, harmless until they leave their guides.
+PRETENSION_MAX = 0.005  # m
+SLACK_MAX = 0.015  # m
 # Relative slack for limits given as exact numbers (kappa = 1/0.14 comes back a few ulps larger).
 _SLACK = 1e-6
 # Motions are sampled this often (robot s) for speed and acceleration.
@@ -57,10 +62,12 @@ def check_arcs(model: KinematicModel, arcs: Sequence[Sequence[Arc]], where: Wher
             if arc.kappa > seg.max_curvature * (1 + _SLACK):
                 raise MotionError(f"{where.of(i)}: segment {k}: curvature {arc.kappa:.4g} 1/m exceeds "
                                   f"max_curvature {seg.max_curvature:.4g} 1/m")
-            if not seg.length_min * (1 - _SLACK) <= arc.s <= seg.length_max * (1 + _SLACK):
-                rule = (f"is fixed at {seg.length:.4g} m (inextensible)" if not seg.extensible
-                        else f"must be within [{seg.length_min:.4g}, {seg.length_max:.4g}] m")
-                raise MotionError(f"{where.of(i)}: segment {k}: length s = {arc.s:.4g} m, but its length {rule}")
+            if seg.extensible and not seg.length_min * (1 - _SLACK) <= arc.s <= seg.length_max * (1 + _SLACK):
+                raise MotionError(f"{where.of(i)}: segment {k}: length s = {arc.s:.4g} m, but its length "
+                                  f"must be within [{seg.length_min:.4g}, {seg.length_max:.4g}] m")
+            if not seg.extensible:
+                # s of an inextensible segment moves all its cables together: release or pretension.
+                _check_common_mode(arc.s - seg.length, where.of(i), k, seg.length, f"length s = {arc.s:.4g} m")
 
 
 def check_knots(model: KinematicModel, knots: np.ndarray, where: Where, consistent: bool = True) -> None:
@@ -88,14 +95,38 @@ def check_knots(model: KinematicModel, knots: np.ndarray, where: Where, consiste
                                   f"[{seg.length_min:.4g}, {seg.length_max:.4g}] m")
         if consistent and robot.calibration is None:
             # A calibration's mechanics allow slack cables by design; the nominal model does not.
-            implied = np.array(cable_lengths(robot, bends))
-            off = np.abs(implied - cables)
-            worst = int(np.argmax(off))
-            if off[worst] > CONSISTENCY_TOLERANCE:
-                way = "slack" if cables[worst] > implied[worst] else "crushing the backbone"
-                raise MotionError(f"{where.of(i)}: cable {worst} would be {(cables[worst] - implied[worst]) * 1000:+.1f} mm "
-                                  f"off the length of the shape the others give ({way}): no shape of the robot "
-                                  f"has these cable lengths")
+            for k, common in enumerate(_common_modes(robot, cables, bends)):
+                if common is not None:
+                    _check_common_mode(common, where.of(i), k, robot.segments[k].length, "its cable lengths")
+
+
+def _common_modes(robot, cables: np.ndarray, bends) -> list[float | None]:
+    """Per inextensible segment, how much longer (> 0) or shorter its own cables are on average
+    than its shape needs: the length an extensible fit of them finds less the real length."""
+    found, start = [], 0
+    for k, seg in enumerate(robot.segments):
+        own = []
+        for j, angle in enumerate(seg.tendon_angles):
+            proximal = sum(tendon_path_length(bends[m], robot.segments[m].sections, seg.tendon_radius, angle)
+                           for m in range(k))
+            own.append(float(cables[start + j]) - proximal)
+        start += seg.tendon_count
+        if seg.extensible:
+            found.append(None)
+            continue
+        fitted = bend_from_cables(own, seg.sections, seg.tendon_radius, seg.tendon_angles)
+        found.append(fitted.s - seg.length)
+    return found
+
+
+def _check_common_mode(common: float, where: str, k: int, length: float, what: str) -> None:
+    if common < -PRETENSION_MAX:
+        raise MotionError(f"{where}: segment {k}: {what} pull its inextensible {length:.4g} m backbone "
+                          f"{-common * 1000:.1f} mm short: crushing it (at most {PRETENSION_MAX * 1000:g} mm of "
+                          f"pretension)")
+    if common > SLACK_MAX:
+        raise MotionError(f"{where}: segment {k}: {what} leave its cables {common * 1000:.1f} mm slack "
+                          f"(at most {SLACK_MAX * 1000:g} mm)")
 
 
 def speed_changes(model: KinematicModel, trajectory: Trajectory):
