@@ -32,8 +32,8 @@ import pathlib
 import numpy as np
 
 from tdcr.errors import UsageError
-from tdcr.kinematics import Arc, Bend, bend_from_cables, bend_to_arc, cable_lengths, tendon_routing
-from tdcr.kinematics.common import tendon_path_length
+from tdcr.kinematics import Arc, Bend, bend_to_arc, cable_lengths, tendon_routing
+from tdcr.kinematics.chain import free_length_bends
 from tdcr.robot import Robot
 
 FAMILIES = ("pull", "pair", "bend", "combined")
@@ -197,16 +197,7 @@ def arcs_of(robot: Robot, pulls: np.ndarray) -> list[Arc]:
     robot = _nominal(robot)
     routing = tendon_routing(robot)
     lengths = np.array([t.home_length for t in routing]) - pulls
-    bends: list[Bend] = []
-    start = 0
-    for k, seg in enumerate(robot.segments):
-        own = []
-        for j, angle in enumerate(seg.tendon_angles):
-            proximal = sum(tendon_path_length(bends[m], robot.segments[m].sections, seg.tendon_radius, angle)
-                           for m in range(k))
-            own.append(float(lengths[start + j]) - proximal)
-        start += seg.tendon_count
-        bends.append(bend_from_cables(own, seg.sections, seg.tendon_radius, seg.tendon_angles))
+    bends = free_length_bends(robot, lengths)
     return [bend_to_arc(b) for b in bends]
 
 

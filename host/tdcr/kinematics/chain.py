@@ -264,6 +264,23 @@ def bends_from_cables(robot: Robot, lengths: Sequence[float]) -> list[Bend]:
     return bends
 
 
+def free_length_bends(robot: Robot, lengths: Sequence[float]) -> list[Bend]:
+    """Each segment's bend with its length left free: what its own cables alone say, proximal
+    paths taken off segment by segment (nominal model). For an inextensible segment, s less its
+    length is the common mode of its cables: > 0 slack, < 0 pulling the backbone together."""
+    bends: list[Bend] = []
+    start = 0
+    for k, seg in enumerate(robot.segments):
+        own = []
+        for j, angle in enumerate(seg.tendon_angles):
+            proximal = sum(tendon_path_length(bends[m], robot.segments[m].sections, seg.tendon_radius, angle)
+                           for m in range(k))
+            own.append(float(lengths[start + j]) - proximal)
+        start += seg.tendon_count
+        bends.append(bend_from_cables(own, seg.sections, seg.tendon_radius, seg.tendon_angles))
+    return bends
+
+
 def _calibrated_bends(robot: Robot, lengths: Sequence[float]) -> list[Bend]:
     """The shape cable lengths give under a calibration's tendon mechanics: a cable pulled less
     than its path needs is slack and holds nothing (mechanics.py), which the least-squares inverse

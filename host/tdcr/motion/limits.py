@@ -16,8 +16,8 @@ from typing import Sequence
 import numpy as np
 
 from tdcr.errors import MotionError
-from tdcr.kinematics import Arc, bend_from_cables, bends_from_cables
-from tdcr.kinematics.common import tendon_path_length
+from tdcr.kinematics import Arc, bends_from_cables
+from tdcr.kinematics.chain import free_length_bends
 from tdcr.motion.model import KinematicModel
 from tdcr.motion.trajectory import Trajectory
 
@@ -95,28 +95,16 @@ def check_knots(model: KinematicModel, knots: np.ndarray, where: Where, consiste
                                   f"[{seg.length_min:.4g}, {seg.length_max:.4g}] m")
         if consistent and robot.calibration is None:
             # A calibration's mechanics allow slack cables by design; the nominal model does not.
-            for k, common in enumerate(_common_modes(robot, cables, bends)):
+            for k, common in enumerate(_common_modes(robot, cables)):
                 if common is not None:
                     _check_common_mode(common, where.of(i), k, robot.segments[k].length, "its cable lengths")
 
 
-def _common_modes(robot, cables: np.ndarray, bends) -> list[float | None]:
+def _common_modes(robot, cables: np.ndarray) -> list[float | None]:
     """Per inextensible segment, how much longer (> 0) or shorter its own cables are on average
-    than its shape needs: the length an extensible fit of them finds less the real length."""
-    found, start = [], 0
-    for k, seg in enumerate(robot.segments):
-        own = []
-        for j, angle in enumerate(seg.tendon_angles):
-            proximal = sum(tendon_path_length(bends[m], robot.segments[m].sections, seg.tendon_radius, angle)
-                           for m in range(k))
-            own.append(float(cables[start + j]) - proximal)
-        start += seg.tendon_count
-        if seg.extensible:
-            found.append(None)
-            continue
-        fitted = bend_from_cables(own, seg.sections, seg.tendon_radius, seg.tendon_angles)
-        found.append(fitted.s - seg.length)
-    return found
+    than its shape needs: the length they alone say less the real one."""
+    return [None if seg.extensible else bend.s - seg.length
+            for seg, bend in zip(robot.segments, free_length_bends(robot, cables))]
 
 
 def _check_common_mode(common: float, where: str, k: int, length: float, what: str) -> None:
