@@ -39,3 +39,20 @@ def test_a_controller_without_a_log_says_how_to_get_one():
     c = sim.SimController(0, 3, (0,), 14561, 1, "f", "l")
     with pytest.raises(sim.SimError, match="plant_log=True"):
         sim.plant_log(c)
+
+
+def test_a_robot_files_plant_sets_the_sims_imperfections_and_its_tracker_log():
+    from tdcr.robot import builtin_robot_text, parse_robot
+    plant = parse_robot(builtin_robot_text("prototype") + "[plant]\nbacklash = 0.0004\ndeadband = 0.12\n"
+                        "encoder_noise = 3\n", "plant.toml").plant
+    args = sim.plant_arguments(plant)
+    options = dict(zip(args[0::2], args[1::2]))
+    assert float(options["--backlash"]) == pytest.approx(0.4)  # the sim takes mm
+    assert float(options["--deadband"]) == 0.12 and float(options["--noise"]) == 3.0
+    assert int(options["--plant-log-period"]) == sim.TRACKER_LOG_PERIOD_US
+    # Tests that ask for the 1 ms plant log keep it; no [plant], no options; no deadband given,
+    # the sim's own.
+    assert "--plant-log-period" not in sim.plant_arguments(plant, plant_log=True)
+    assert sim.plant_arguments(None) == []
+    bare = parse_robot(builtin_robot_text("prototype") + "[plant]\n", "plant.toml").plant
+    assert "--deadband" not in sim.plant_arguments(bare)
