@@ -65,7 +65,7 @@
         <description>Reserved for boards with current sensing: an actuator drew more than its current limit and was switched off. Remedy: check for a mechanical block or a short; clear faults. Never set by boards without current sensing.</description>
       </entry>
       <entry value="128" name="TDCR_FAULT_LOOP_OVERRUN">
-        <description>Latched. A control tick took longer than the control period, so timing can no longer be guaranteed; the worst case is in TDCR_CONTROLLER_STATUS.loop_time_max. Remedy: lower the telemetry rate or the actuator count per controller; report it if it happens at the defaults; clear faults.</description>
+        <description>Latched. A control tick started later than LOOP_OVR_US (default: the control period) after it was due, or ended later than that, so timing can no longer be guaranteed; the worst cases are in TDCR_CONTROLLER_STATUS.tick_late_max and loop_time_max. Remedy: lower the telemetry rate or the actuator count per controller; report it if it happens at the defaults; clear faults.</description>
       </entry>
       <entry value="256" name="TDCR_FAULT_NOT_HOMED">
         <description>Condition, not latched: the actuator positions are not referenced (after boot or an encoder jump), so arming is refused. Remedy: run MAV_CMD_TDCR_HOME; cleared when homing succeeds.</description>
@@ -117,6 +117,9 @@
       </entry>
       <entry value="4" name="TDCR_RESET_CAUSE_PIN">
         <description>The reset pin or button.</description>
+      </entry>
+      <entry value="5" name="TDCR_RESET_CAUSE_FAULT">
+        <description>A CPU fault reset the controller: the stack ran into its guard region (a stack overflow) or another HardFault. The fault handler cut the PWM outputs and the driver enable line before the reset. Remedy: report it with the firmware version (unless it was the test command MAV_CMD_TDCR_TEST_STACK_OVERFLOW).</description>
       </entry>
     </enum>
     <enum name="TDCR_HOME_METHOD">
@@ -182,6 +185,16 @@
       <entry value="31190" name="MAV_CMD_TDCR_TEST_HANG" hasLocation="false" isDestination="false">
         <description>TEST ONLY: stop servicing the hardware watchdog and spin in the main loop, to prove that the watchdog resets a hung controller. Refused with MAV_RESULT_UNSUPPORTED unless the firmware was built with TDCR_ENABLE_TEST_COMMANDS (TDCR_BUILD_FLAGS_TEST_COMMANDS), and with MAV_RESULT_DENIED unless the state is DISARMED and param1 holds the magic value. After the reset TDCR_CONTROLLER_STATUS.reset_cause is TDCR_RESET_CAUSE_HW_WATCHDOG.</description>
         <param index="1" label="Magic" minValue="0" maxValue="65535" increment="1">Must be 4711, so that a stray command cannot hang a controller.</param>
+        <param index="2" reserved="true" default="0"/>
+        <param index="3" reserved="true" default="0"/>
+        <param index="4" reserved="true" default="0"/>
+        <param index="5" reserved="true" default="0"/>
+        <param index="6" reserved="true" default="0"/>
+        <param index="7" reserved="true" default="0"/>
+      </entry>
+      <entry value="31191" name="MAV_CMD_TDCR_TEST_STACK_OVERFLOW" hasLocation="false" isDestination="false">
+        <description>TEST ONLY: overflow the stack on purpose (after the ACK has left), to prove that the stack guard cuts the outputs at once and resets the controller; after the reset TDCR_CONTROLLER_STATUS.reset_cause is TDCR_RESET_CAUSE_FAULT. Refused with MAV_RESULT_UNSUPPORTED unless the firmware was built with TDCR_ENABLE_TEST_COMMANDS on a board with a stack guard (stm32f4), with MAV_RESULT_DENIED unless param1 holds the magic value. Accepted while ARMED (from the commander), to show the outputs cut.</description>
+        <param index="1" label="Magic" minValue="0" maxValue="65535" increment="1">Must be 4711, so that a stray command cannot reset a controller.</param>
         <param index="2" reserved="true" default="0"/>
         <param index="3" reserved="true" default="0"/>
         <param index="4" reserved="true" default="0"/>
@@ -259,6 +272,9 @@
       <field type="uint32_t" name="tx_dropped">Telemetry frames not sent because the transmit buffer was full, since boot (replies are never dropped).</field>
       <field type="uint8_t" name="commander_system">System id of the host that drives this controller (armed it or started homing), 0 when none: only that host's arm, setpoint, homing and parameter commands are accepted until the controller leaves ARMED or HOMING.</field>
       <field type="uint8_t" name="commander_component">Component id of that host, 0 when none.</field>
+      <field type="uint32_t" name="tick_late_max" units="us">Latest start of a control tick after its due time (the timer event), since boot. Above LOOP_OVR_US (default: the control period) it is a TDCR_FAULT_LOOP_OVERRUN.</field>
+      <field type="uint16_t" name="tick_late_p99" units="us">99th percentile of the control ticks' start lateness over the last full second.</field>
+      <field type="uint32_t" name="ticks_missed">Control periods in which no tick ran, since boot (the tick was held off for a whole period or more).</field>
     </message>
   </messages>
 </mavlink>

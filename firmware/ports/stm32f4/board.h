@@ -16,15 +16,35 @@
  *  - SysTick interrupts come from a host timer, late or merged when the host is busy, so
  *    microseconds are read from TIM5, which QEMU computes from its clock (1 GHz timer clock);
  *  - TIM2-5 compute their update interrupt's time wrongly (at about twice the emulator's clock,
- *    hw/timer/stm32f2xx_timer.c), so there is no wake timer: the 1 kHz SysTick ends every sleep
- *    of the main loop, and a control tick may run up to 1 ms after it was due;
+ *    hw/timer/stm32f2xx_timer.c), and TIM6/7 are stubs: the control tick runs from SysTick on
+ *    both boards;
  *  - the IWDG is a stub: a SysTick-driven stand-in with the same timeout resets a hung loop;
  *  - the unique-id area at 0x1FFF7A10 is unmapped (reading it faults): the id is synthetic.
  */
 
 #include "ports/stm32f4/regs.h"
 
+/* The external clock (HSE) the CAN bus needs (docs/can.md: the HSI's 1 % is out of the CAN
+ * bit timing's tolerance). The Nucleo-64 takes the ST-LINK's 8 MHz MCO on PH0 in bypass mode:
+ * that needs SB55 off, SB16 and SB50 on (UM1724 6.7.1, "MCO from ST-LINK"; check the board
+ * revision, docs/firmware.md). A board with an 8 MHz crystal builds with -DBOARD_HSE_BYPASS=0.
+ * BOARD_HSE_HZ 0: no HSE, the PLL runs from the HSI (QEMU ignores RCC anyway). */
+#ifndef BOARD_HSE_HZ
+#if defined(TDCR_BOARD_QEMU)
+#define BOARD_HSE_HZ 0u
+#else
+#define BOARD_HSE_HZ 8000000u
+#endif
+#endif
+#ifndef BOARD_HSE_BYPASS
+#define BOARD_HSE_BYPASS 1
+#endif
+
+/* SYSCLK: 168 MHz from the HSI (and what QEMU runs at), 160 MHz from the HSE, so that APB1 is
+ * 40 MHz: 20 quanta of 50 ns per 1 Mbit/s CAN bit (42 MHz allows no sample point near 87.5 %
+ * with SJW >= 3; can_timing.c). */
 #define BOARD_SYSCLK_HZ 168000000u
+#define BOARD_SYSCLK_HSE_HZ 160000000u
 #define BOARD_SERIAL_BAUD 115200u   /* the host link's default (host/tdcr/link/channel.py) */
 
 #if defined(TDCR_BOARD_QEMU)
@@ -39,7 +59,6 @@
 #define BOARD_WATCHDOG_EMULATED 1
 #define BOARD_UID_SYNTHETIC 1
 #define BOARD_EMULATOR_TIMER_HZ 1000000000u   /* QEMU computes TIM2-5 from its clock at 1 GHz */
-#define BOARD_HAS_WAKE_TIMER 0
 #else
 #define BOARD_SERIAL_USART USART2   /* PA2/PA3, wired to the ST-LINK virtual COM port */
 #define BOARD_SERIAL_IRQN USART2_IRQN
@@ -51,12 +70,6 @@
 #define BOARD_FLASH_IN_RAM 0
 #define BOARD_WATCHDOG_EMULATED 0
 #define BOARD_UID_SYNTHETIC 0
-/* TIM7, a basic timer: every timer with channels is taken by the encoders or the PWM. */
-#define BOARD_HAS_WAKE_TIMER 1
-#define BOARD_WAKE_TIMER TIM7
-#define BOARD_WAKE_TIMER_RCC RCC_APB1ENR_TIM7
-#define BOARD_WAKE_TIMER_IRQN TIM7_IRQN
-#define BOARD_WAKE_TIMER_HANDLER TIM7_IRQHandler
 #endif
 
 /* Safety lines (docs/hardware.md). The e-stop input is active low with the internal pull-up:
@@ -78,10 +91,13 @@
 #define BOARD_DRIVER_ENABLE_PORT GPIOB
 #define BOARD_DRIVER_ENABLE_PIN 10
 
-/* Interrupt priorities (0 = most urgent, 15 = least; 4 bits implemented). Serial receive must
- * preempt the tick so a byte is never lost while the SysTick handler runs. */
+/* Interrupt priorities (0 = most urgent, 15 = least; 4 bits implemented). The control tick runs
+ * in the SysTick handler and preempts the link: its start jitter is then the longest section
+ * that masks it (hal_lock), not the link's processing. It never loses a received byte: a tick
+ * (measured by make bench, well under 50 us at 168 MHz) is shorter than one byte at 115200 baud
+ * (87 us; the USART holds one byte besides the one arriving) and than the bxCAN FIFO's three
+ * frames (>= 141 us at 1 Mbit/s). Real-board check: docs/firmware.md. */
+#define IRQ_PRIORITY_SYSTICK 2
 #define IRQ_PRIORITY_SERIAL 4
-#define IRQ_PRIORITY_SYSTICK 8
-#define IRQ_PRIORITY_WAKE 12        /* its handler only clears a flag: the wake-up is the point */
 
 #endif /* TDCR_STM32F4_BOARD_H */

@@ -30,6 +30,17 @@ _UNITS = {"mm": 1000.0, "m": 1.0}
 # A tracker sample is joined to the recording only if the recording has a row this close in
 # time: cables interpolated across a longer gap (a pause in telemetry) are a guess.
 MAX_JOIN_GAP = 0.25  # s
+# --time-offset auto: both speeds on a grid this fine, smoothed over this long (a tracker's noise
+# differentiated at its own rate would swamp the motion), and a match must correlate this well.
+ALIGN_STEP = 0.02  # s
+ALIGN_SMOOTHING = 0.2  # s
+ALIGN_MIN_CORRELATION = 0.5
+# --at-rest: a tracker sample counts as quasi-static if no recorded cable moved more than
+# REST_SPAN within REST_WINDOW either side of it (2 encoder counts of the seed's actuators at
+# 20 counts/mm: what a holding controller jitters by). Samples on a ramp carry the two clocks'
+# misalignment times the motion's speed, an error no model of the robot holds.
+REST_WINDOW = 0.25  # s
+REST_SPAN = 0.0001  # m
 
 
 @dataclass
@@ -158,14 +169,88 @@ def read_ftdcr(path: str | pathlib.Path, actuators: int) -> Dataset:
 
 # --- a tdcr recording joined with a tracker export --------------------------------------------
 
+def _speed(times: np.ndarray, values: np.ndarray, start: float, count: int, smooth: bool) -> np.ndarray:
+    """|d values / dt| on the grid start + ALIGN_STEP * (0..count-1), values interpolated first
+    (each column over its finite samples) and, if smooth, averaged over ALIGN_SMOOTHING."""
+    grid = start + ALIGN_STEP * np.arange(count)
+    columns = []
+    for column in values.T:
+        finite = np.isfinite(column)
+        if finite.sum() >= 2:
+            columns.append(np.interp(grid, times[finite], column[finite]))
+    resampled = np.stack(columns, axis=1)
+    if smooth:
+        # "valid": only full windows. Zero padding ("same") would turn the ends of values far
+        # from 0 (cable lengths, a tracker's coordinates) into the fastest motion of the file.
+        # Both speeds lose the same (width - 1) / 2 steps at their starts, so lags are unchanged.
+        width = max(1, round(ALIGN_SMOOTHING / ALIGN_STEP))
+        kernel = np.ones(width) / width
+        resampled = np.stack([np.convolve(c, kernel, mode="valid") for c in resampled.T], axis=1)
+    return np.linalg.norm(np.diff(resampled, axis=0), axis=1) / ALIGN_STEP
+
+
+def estimate_time_offset(times: np.ndarray, lengths: np.ndarray, track_t: np.ndarray,
+                         track_xyz: np.ndarray) -> tuple[float, float]:
+    """(offset, correlation): the recording t + offset = tracker t at which the tracked tip moves
+    when the recorded cables do, the peak of the cross-correlation of the tip's speed with the
+    cables' speed (a robot's motions and holds are the same events in both clocks), refined to a
+    fraction of ALIGN_STEP by a parabola; correlation is the two speeds' correlation there, over
+    their overlap (1 = they move and rest together)."""
+    from scipy import signal
+    count_r = int((times[-1] - times[0]) / ALIGN_STEP) + 1
+    count_t = int((track_t[-1] - track_t[0]) / ALIGN_STEP) + 1
+    if count_r < 10 or count_t < 10:
+        return 0.0, 0.0
+    a = _speed(times, lengths, times[0], count_r, smooth=True)
+    b = _speed(track_t, track_xyz, track_t[0], count_t, smooth=True)
+    za, zb = a - a.mean(), b - b.mean()
+    c = signal.correlate(zb, za, mode="full", method="fft")
+    lags = signal.correlation_lags(len(zb), len(za), mode="full")
+    k = int(np.argmax(c))
+    shift = float(lags[k])
+    if 0 < k < len(c) - 1:
+        left, mid, right = c[k - 1], c[k], c[k + 1]
+        curvature = left - 2 * mid + right
+        if curvature < 0:
+            shift += 0.5 * (left - right) / curvature
+    lag = int(lags[k])
+    first_a, first_b = max(0, -lag), max(0, lag)
+    n = min(len(a) - first_a, len(b) - first_b)
+    correlation = 0.0
+    if n >= 10:
+        pa, pb = a[first_a:first_a + n], b[first_b:first_b + n]
+        if pa.std() > 0 and pb.std() > 0:
+            correlation = float(np.corrcoef(pa, pb)[0, 1])
+    return float(track_t[0] - times[0] + shift * ALIGN_STEP), correlation
+
+
+def at_rest(times: np.ndarray, lengths: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(K,) bool: whether every cable stayed within REST_SPAN over at -+ REST_WINDOW (recording
+    rows times, lengths (M, actuators); the window's ends interpolated)."""
+    out = np.zeros(len(at), dtype=bool)
+    first = np.searchsorted(times, at - REST_WINDOW, side="left")
+    last = np.searchsorted(times, at + REST_WINDOW, side="right")
+    for k, (tau, a, b) in enumerate(zip(at, first, last)):
+        if tau - REST_WINDOW < times[0] or tau + REST_WINDOW > times[-1]:
+            continue
+        ends = np.array([[np.interp(edge, times, column) for column in lengths.T]
+                         for edge in (tau - REST_WINDOW, tau + REST_WINDOW)])
+        window = np.concatenate([ends, lengths[a:b]])
+        out[k] = float(np.max(window.max(axis=0) - window.min(axis=0))) <= REST_SPAN
+    return out
+
+
 def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot: Robot,
-                   time_offset: float | None = None, tracker_axes: str = "x,z") -> Dataset:
+                   time_offset: float | str | None = None, tracker_axes: str = "x,z",
+                   rest_only: bool = False) -> Dataset:
     """A `tdcr record` CSV and a tracker export of the same motion, joined on the tracker's samples.
 
     time_offset: recording t + offset = tracker t (default: the two start together, as
-    `tdcr validate` assumes). Each tracker sample gets the recording's cable lengths
-    interpolated at its time; samples outside the recording, or farther than MAX_JOIN_GAP from
-    its rows, are dropped.
+    `tdcr validate` assumes); "auto": estimate_time_offset, for a tracker with a clock of its own.
+    Each tracker sample gets the recording's cable lengths interpolated at its time; samples
+    outside the recording, or farther than MAX_JOIN_GAP from its rows, are dropped; with
+    rest_only, also those at which the cables were moving (at_rest), and each hold (a run of
+    samples at rest) becomes one sample, its tracker samples and cable lengths averaged.
     """
     from tdcr.motion.files import read_table
     from tdcr.motion.validate import load_track
@@ -188,7 +273,18 @@ def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot:
     order = np.argsort(t[keep])
     t, lengths = t[keep][order], lengths[keep][order]
     track = load_track(tracker, tracker_axes=tracker_axes)
-    offset = track.t[0] - t[0] if time_offset is None else time_offset
+    how = ""
+    if time_offset == "auto":
+        offset, correlation = estimate_time_offset(t, lengths, track.t, track.xyz)
+        if correlation < ALIGN_MIN_CORRELATION:
+            raise UsageError(f"{tracker}: cannot line its clock up with {path}'s: the tip's motion and the "
+                             f"cables' correlate at best {correlation:.2f} (at tracker t = t + {offset:.3f} s; "
+                             f"need {ALIGN_MIN_CORRELATION}): is it the same motion? Give --time-offset S")
+        how = f" (tracker t = t + {offset:.3f} s, found by motion, correlation {correlation:.2f})"
+    elif time_offset is None:
+        offset = track.t[0] - t[0]
+    else:
+        offset = float(time_offset)
     recording_time = track.t - offset
     inside = (recording_time >= t[0]) & (recording_time <= t[-1])
     after = np.clip(np.searchsorted(t, recording_time), 1, len(t) - 1)
@@ -198,18 +294,45 @@ def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot:
         raise UsageError(f"{tracker}: no tracker sample within {path}'s time range "
                          f"{t[0]:.2f} - {t[-1]:.2f} s after the time offset {offset:.3f} s "
                          f"(use --time-offset)")
-    joined = np.stack([np.interp(recording_time[inside], t, lengths[:, i]) for i in range(count)], axis=1)
+    joined = np.stack([np.interp(recording_time, t, lengths[:, i]) for i in range(count)], axis=1)
+    times, tips = track.t, track.xyz
+    if rest_only:
+        inside &= at_rest(t, lengths, recording_time)
+        if not inside.any():
+            raise UsageError(f"{tracker}: no tracker sample of {path} at which every cable was at rest for "
+                             f"{REST_WINDOW:g} s either side (within {REST_SPAN * 1e3:g} mm): drop --at-rest, "
+                             f"or record holds")
+        # One hold is one measurement: the cables' readings through it share one error (the
+        # encoders' resolution, a controller holding a count off), which averaging its tracker
+        # samples does not shrink. Fitted sample by sample, a hold of 40 would count 40 times
+        # and the fit's uncertainty would come out several times too small.
+        holds = np.cumsum(np.diff(np.concatenate([[0], inside.astype(int)])) == 1) * inside
+        ids = np.unique(holds[inside])
+        how += f", {int(inside.sum())} samples at rest in {len(ids)} holds, each averaged"
+        times = np.array([track.t[holds == h].mean() for h in ids])
+        tips = np.array([_nanmean_columns(track.xyz[holds == h]) for h in ids])
+        joined = np.array([joined[holds == h].mean(axis=0) for h in ids])
+        inside = np.ones(len(ids), dtype=bool)
     home = np.array([tendon.home_length for tendon in tendon_routing(robot)])
     rows = int(inside.sum())
     # A recording names no motions: cross-validation folds such data by file (or time).
-    return Dataset(f"{path} + {tracker}", track.t[inside], home[None, :] - joined, track.xyz[inside],
+    return Dataset(f"{path} + {tracker}{how}", times[inside], home[None, :] - joined[inside], tips[inside],
                    [""] * rows, 1.0, [str(path)] * rows)
 
 
+def _nanmean_columns(values: np.ndarray) -> np.ndarray:
+    """Column means over finite entries; NaN for a column with none (an axis the tracker lacks)."""
+    finite = np.isfinite(values)
+    counts = finite.sum(axis=0)
+    sums = np.where(finite, values, 0.0).sum(axis=0)
+    return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
 def load(paths: list[str], robot: Robot, trackers: list[str] | None = None,
-         time_offset: float | None = None, tracker_axes: str = "x,z") -> Dataset:
+         time_offset: float | str | None = None, tracker_axes: str = "x,z", rest_only: bool = False) -> Dataset:
     """Every data file as one Dataset: ftdcr CSVs as they are; tdcr recordings joined in order
-    with the tracker exports (the i-th recording with the i-th tracker file)."""
+    with the tracker exports (the i-th recording with the i-th tracker file; rest_only: see
+    read_recording)."""
     if not paths:
         raise UsageError("no data files given")
     trackers = list(trackers or [])
@@ -231,7 +354,7 @@ def load(paths: list[str], robot: Robot, trackers: list[str] | None = None,
     parts = []
     for p in paths:
         if p in recordings:
-            parts.append(read_recording(p, next(pending), robot, time_offset, tracker_axes))
+            parts.append(read_recording(p, next(pending), robot, time_offset, tracker_axes, rest_only))
         else:
             parts.append(read_ftdcr(p, robot.actuator_count))
     return concatenate(parts)
