@@ -339,7 +339,10 @@ class Session:
                 return
             try:
                 self._wait_homed(on_wait, timeout, state_name)
+            except MotionError:
+                raise  # the boards ended the homing themselves (a fault): they are safe as they are
             except BaseException:
+                # The host gives up on a homing still running (Ctrl-C, a lost link, a bug): stop it.
                 link.stop_all(estop=False)
                 raise
             finally:
