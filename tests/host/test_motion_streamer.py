@@ -160,3 +160,24 @@ def test_a_stall_longer_than_the_queue_retimes_the_plan_and_never_sends_stale(ro
     for fake in fakes:
         stamps = [sp[1] for sp in fake.setpoints]
         assert len(stamps) == result.setpoints and stamps == sorted(stamps)
+
+
+def test_a_retimed_tick_is_never_closer_to_the_last_setpoint_than_the_slew_allows():
+    # After a host stall the plan is re-timed: the next tick's stamp comes from the clock map,
+    # which a refit may have moved back. Closer than (1 - SLEW) periods to the last setpoint,
+    # that step would be faster than planned and the controller refuses it ("implies speed
+    # above limit"), e-stopping the robot.
+    from types import SimpleNamespace
+    from tdcr.motion.streamer import SLEW
+    streamer = Streamer.__new__(Streamer)
+    streamer._stamps = {25: 1_000_000}
+    streamer._robot_step_us = 20_000.0
+    mapped = SimpleNamespace(to_controller_us=lambda host: 1_005_000)  # the refit: 5 ms after the last
+    controller = SimpleNamespace(component_id=25, clock=SimpleNamespace(map=mapped))
+    stamp = streamer._stamp(controller, 0.0, first=False, respace=True)
+    assert stamp - 1_000_000 == round(20_000 * (1 - SLEW))
+    # A later map is taken as it is (the re-timing moved the plan later), and a first tick too.
+    mapped.to_controller_us = lambda host: 1_200_000
+    assert streamer._stamp(controller, 0.0, first=False, respace=True) == 1_200_000
+    mapped.to_controller_us = lambda host: 900_000
+    assert streamer._stamp(controller, 0.0, first=True, respace=False) == 900_000

@@ -305,15 +305,21 @@ class Streamer:
             text += "; stopping also failed: " + "; ".join(problems)
         return text
 
-    def _stamp(self, controller, host_due: float, respace: bool) -> int:
+    def _stamp(self, controller, host_due: float, first: bool, respace: bool) -> int:
         """The controller time of a tick: the clock map's, but spaced from the previous stamp by the
         planned robot-clock period within SLEW, so a refit of the map (new TIMESYNC samples) bends
         the spacing of the setpoints a little instead of making one step much faster than planned.
-        respace: the first tick, or one after a re-timing (its gap is not a period)."""
+        first: the stream's first tick (the clock map's stamp); respace: one after a re-timing
+        (its gap is longer than a period, never shorter)."""
         ideal = controller.clock.map.to_controller_us(host_due)
         previous = self._stamps.get(controller.component_id)
-        if respace or previous is None:
+        if first or previous is None:
             stamp = ideal
+        elif respace:
+            # A re-timed tick carries on from the last setpoint's lengths: never closer to it than
+            # the slew allows, or a clock refit could make that one step faster than the
+            # controller's speed check accepts (seen under load as "implies speed above limit").
+            stamp = max(ideal, previous + int(round(self._robot_step_us * (1 - SLEW))))
         else:
             step = self._robot_step_us  # the samples were taken this far apart in robot time
             stamp = previous + int(round(min(max(ideal - previous, step * (1 - SLEW)), step * (1 + SLEW))))
@@ -322,7 +328,7 @@ class Streamer:
 
     def _send_tick(self, lengths: np.ndarray, velocity: np.ndarray, host_due: float,
                    first: bool, respace: bool = False) -> None:
-        stamps = {c.component_id: self._stamp(c, host_due, first or respace) for c in self.controllers}
+        stamps = {c.component_id: self._stamp(c, host_due, first, respace) for c in self.controllers}
         for segment, part in enumerate(self.slices):
             controller = self.link.controller_of(segment)
             self.link.send_setpoint(segment, stamps[controller.component_id], lengths[part], velocity[part],
