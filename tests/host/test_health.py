@@ -1,7 +1,7 @@
 """How tdcr status words a controller's health: each fault with its remedy, the loss counters, the commander."""
 
 from tdcr import protocol
-from tdcr.link import health
+from tdcr.link import health, host_identity
 from tdcr.link.telemetry import ControllerStatus
 
 
@@ -29,5 +29,9 @@ def test_loss_counters_are_shown_by_name_and_none_is_said_so():
 
 def test_the_commander_is_named_and_nobody_is_none():
     assert health.commander(status()) is None
-    assert health.commander(status(commander_system=255, commander_component=193)) == {
-        "system": 255, "component": 193, "text": "host 255/193"}
+    # Another host: a component id this test process did not reserve for itself (it reserves the
+    # first free one of the pool, which depends on the other tdcr processes on the machine).
+    _, ours = host_identity.host_identity()
+    other = 193 if ours != 193 else 194
+    assert health.commander(status(commander_system=255, commander_component=other)) == {
+        "system": 255, "component": other, "text": f"host 255/{other}"}
