@@ -28,6 +28,23 @@ def test_clock_map_fits_offset_and_rate_and_ignores_delayed_replies():
     assert clock.to_host(clock.to_controller(103.3)) == pytest.approx(103.3)
 
 
+def test_the_fastest_round_trips_set_the_offset():
+    """On a loaded host most round trips are slow and lopsided (the answer waits for the receive
+    thread); each sample is off by up to half its round trip. The few fast ones must set the
+    line: the offset comes out within a fast round trip's half, not the slow ones' mean skew."""
+    rng = random.Random(7)
+    clock = ClockMap()
+    for i in range(40):
+        host = 10.0 + 0.25 * i
+        if i % 5 == 0:  # a fast round trip, nearly symmetric
+            rtt, skew = 0.0003, rng.uniform(-0.0001, 0.0001)
+        else:  # slow: the answer leg took most of it, so the sample's time reads early
+            rtt = rng.uniform(0.0009, 0.0013)
+            skew = -rtt / 2 * rng.uniform(0.5, 0.9)
+        clock.add(ClockSample(host=host, controller=host + skew, rtt=rtt))
+    assert abs(clock.to_controller(20.0) - 20.0) < 0.00015  # unweighted, 0.27 ms off
+
+
 def test_clock_map_with_one_sample_assumes_real_time():
     clock = ClockMap()
     clock.add(ClockSample(host=1.0, controller=50.0, rtt=0.001))

@@ -27,6 +27,15 @@ static void on_signal(int sig)
     stop_requested = 1;
 }
 
+/* The link's traffic both ways; a CAN node id the host assigned is kept in flash. */
+static void service_link(void)
+{
+    uint8_t assigned;
+    if (sim_board_service_link(&assigned)) {
+        storage_keep_can_node(app_instance(), assigned);
+    }
+}
+
 static void usage(FILE *out)
 {
     fprintf(out,
@@ -153,16 +162,18 @@ int main(int argc, char **argv)
     int can_node = params_get_int(P_CAN_NODE_ID);
     sim_board_can_start((uint8_t)(can_node == PARAM_CAN_NODE_UNASSIGNED ? CAN_NODE_UNASSIGNED : can_node));
     while (!stop_requested) {
-        /* The socket and the wall clock are touched once per simulated millisecond: per-step
-         * syscalls would cost a quarter of a core per controller at real time. */
-        uint8_t assigned;
-        if (sim_board_service_link(&assigned)) {
-            storage_keep_can_node(app_instance(), assigned);
-        }
+        /* The socket and the wall clock are touched twice per simulated millisecond, not per
+         * step (per-step syscalls would cost a quarter of a core per controller at real time):
+         * before the slice, to take in what arrived while it slept, and after it, so what the
+         * slice said leaves when it was said, as from a UART. Held to the next slice, every
+         * reply would come a millisecond late, and the host's TIMESYNC fit, which assumes both
+         * legs of a round trip take as long, would put this clock half a millisecond early. */
+        service_link();
         for (unsigned step = 0; step < SIM_STEPS_PER_SLICE; step++) {
             app_poll();
             sim_board_advance(SIM_STEP_US);
         }
+        service_link();
         sim_board_pace();
     }
     sim_board_close();

@@ -32,10 +32,13 @@ RATE_STEP = 0.01
 # A sample whose controller time is further than this many robust standard deviations (and the
 # round trip) from the fit through the others is an outlier and is left out.
 OUTLIER_SIGMAS = 5.0
+# Round trips shorter than this weigh as much as it (a host's clock reads and scheduling jitter
+# make shorter ones no more trustworthy, and one lucky sample must not outweigh all others).
+MIN_WEIGHTED_RTT = 0.0002
 
 
 class ClockMap:
-    """controller = c0 + rate * (host - h0), fitted by least squares over recent round trips.
+    """controller = c0 + rate * (host - h0), fitted by weighted least squares over recent round trips.
 
     Only round trips close to the fastest seen are used: a slow one (a delayed packet) has an
     unknown asymmetry and would bias the offset by up to half its round-trip time. Of those,
@@ -62,15 +65,20 @@ class ClockMap:
 
     @staticmethod
     def _line(samples: list[ClockSample]) -> tuple[float, float, float | None]:
-        """(h0, c0, rate) of the least-squares line; rate None when the samples span too little."""
+        """(h0, c0, rate) of the weighted least-squares line; rate None when the samples span too
+        little. A sample's error is half the difference of its two legs, so at most half its round
+        trip: weights 1 / rtt^2 let the fastest round trips set the line, and the fit moves
+        smoothly (no jump when a new fastest one arrives, as a hard cut would make)."""
         rate = None
-        h0 = sum(s.host for s in samples) / len(samples)
-        c0 = sum(s.controller for s in samples) / len(samples)
-        spread = sum((s.host - h0) ** 2 for s in samples)
+        weights = [1.0 / max(s.rtt, MIN_WEIGHTED_RTT) ** 2 for s in samples]
+        total = sum(weights)
+        h0 = sum(w * s.host for w, s in zip(weights, samples)) / total
+        c0 = sum(w * s.controller for w, s in zip(weights, samples)) / total
+        spread = sum(w * (s.host - h0) ** 2 for w, s in zip(weights, samples))
         span = max(s.host for s in samples) - min(s.host for s in samples)
         # The rate needs samples spread in time: over a few ms the timing noise dominates.
         if len(samples) >= 2 and span >= 0.02 and spread > 0:
-            rate = sum((s.host - h0) * (s.controller - c0) for s in samples) / spread
+            rate = sum(w * (s.host - h0) * (s.controller - c0) for w, s in zip(weights, samples)) / spread
         return h0, c0, rate
 
     def _fit(self) -> None:
