@@ -62,7 +62,9 @@ class Qemu:
         self.monitor_path = os.path.join(self._scratch.name, "monitor.sock")
         if link == "tcp":
             self.port = free_port()
-            serial = f"tcp:127.0.0.1:{self.port},server,nowait"
+            # nodelay: the guest writes its frames a byte at a time; with Nagle's algorithm each
+            # reply waited for the host's delayed ACK, and TIMESYNC round trips took 50 ms.
+            serial = f"tcp:127.0.0.1:{self.port},server,nowait,nodelay"
         elif link == "pty":
             serial = "pty"  # a pseudo-terminal: the host's serial-port path, as with a USB board
         else:

@@ -104,7 +104,11 @@ def test_provision_reboot_home_arm_and_move(qemu_any_link, capsys):
 
     model = KinematicModel(load_robot("prototype"))
     target = model.tip_from_cables(model.cables_from_arcs([Arc(0.22, 2.0, 0.5)]))
-    code, out, err = tdcr(qemu, capsys, "move", "--robot", "prototype", "--arm",
+    # 20 setpoints a second, not the default 50: QEMU hands the guest's USART one byte per
+    # emulator event-loop turn, 2-7 kB/s on a quiet host and less under load, and 50 Hz with the
+    # TIMESYNC traffic is about 2.8 kB/s: a host hiccup left a backlog that never drained and the
+    # board's setpoint watchdog disarmed it (docs/hardware.md, "QEMU's serial throughput").
+    code, out, err = tdcr(qemu, capsys, "move", "--robot", "prototype", "--arm", "--rate", "20",
                           "--position", ",".join(f"{v:.6f}" for v in target))
     assert code == 0, err + out
     error_mm = float(re.search(r"([0-9.]+) mm from the target", out).group(1))
