@@ -15,6 +15,8 @@ import time
 
 import pytest
 
+from tdcr.sim import HARDWARE_NICENESS
+
 REPO = pathlib.Path(__file__).resolve().parents[2]
 ENV = "qemu"
 IMAGE = REPO / ".pio" / "build" / ENV / "firmware.elf"
@@ -36,6 +38,18 @@ def qemu_image() -> pathlib.Path:
     assert build.returncode == 0, f"`pio run -e {ENV}` failed:\n{build.stdout}{build.stderr}"
     assert IMAGE.is_file()
     return IMAGE
+
+
+def _run_as_hardware() -> None:
+    """In the child before exec, so QEMU's threads (its vCPU, its event loop) all inherit it: the
+    emulated board stands in for hardware with a CPU of its own, as the sim boards do
+    (tdcr.sim.HARDWARE_NICENESS). At the default priority, on a loaded 2-core host its serial
+    port, a byte per event-loop turn, fell to a few hundred bytes a second, below the setpoint
+    stream, and its SysTick missed most ticks (docs/hardware.md, "QEMU's serial throughput")."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, HARDWARE_NICENESS)
+    except OSError:
+        pass  # not root: as the sims, left at the default priority
 
 
 def free_port() -> int:
@@ -73,7 +87,8 @@ class Qemu:
             ["qemu-system-arm", "-M", "netduinoplus2", "-nographic",
              "-monitor", f"unix:{self.monitor_path},server,nowait",
              "-serial", serial, "-kernel", str(image)],
-            stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
+            stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT,
+            preexec_fn=_run_as_hardware)
         try:
             if link == "tcp":
                 self._wait_listening()
