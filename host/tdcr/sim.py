@@ -4,6 +4,7 @@ and remembers them in a state file."""
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import json
 import os
 import pathlib
@@ -19,6 +20,9 @@ from tdcr.errors import TdcrError
 
 SIM_ENV = "sim"
 FIRST_PORT = 14561  # one UDP port per controller, counting up; ports in use are skipped
+# Another first port for every sim started from this environment: two sims started at the same
+# moment (two users, or two test workers) would both find the same ports free.
+FIRST_PORT_ENV = "TDCR_SIM_FIRST_PORT"
 CAN_CHANNEL = "vcan0"  # the bus simulator serves any channel name; this one reads like Linux's
 CAN_BITRATE = 1_000_000
 SIM_UID_PREFIX = b"TDCRSIM\0"  # hal_unique_id() of the sim port: this + the controller index
@@ -229,15 +233,21 @@ def build_sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path:
     python = sys.executable
     pio = pathlib.Path(python).with_name("pio")
     env = dict(os.environ)
-    if os.environ.get("PIO_ONLINE") != "1":
-        env.setdefault("PLATFORMIO_CORE_DIR", str(root / ".pio-core"))
-        prep = subprocess.run([python, str(root / "tools" / "pio_offline.py")], env=env)
-        if prep.returncode != 0:
-            raise SimError("preparing the offline PlatformIO core failed (see above)")
-    result = subprocess.run(
-        [str(pio), "run", "-s", "-e", SIM_ENV, "-d", str(root)],
-        env=env, capture_output=True, text=True,
-    )
+    # One build at a time per checkout: two `tdcr sim start` at once (or two test workers) would
+    # run PlatformIO twice in one build folder, each overwriting the other's files.
+    lock_path = root / ".pio" / "sim-build.lock"
+    lock_path.parent.mkdir(exist_ok=True)
+    with open(lock_path, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if os.environ.get("PIO_ONLINE") != "1":
+            env.setdefault("PLATFORMIO_CORE_DIR", str(root / ".pio-core"))
+            prep = subprocess.run([python, str(root / "tools" / "pio_offline.py")], env=env)
+            if prep.returncode != 0:
+                raise SimError("preparing the offline PlatformIO core failed (see above)")
+        result = subprocess.run(
+            [str(pio), "run", "-s", "-e", SIM_ENV, "-d", str(root)],
+            env=env, capture_output=True, text=True,
+        )
     if result.returncode != 0:
         raise SimError(f"building the sim firmware failed:\n{result.stdout}{result.stderr}")
     return sim_binary()
@@ -296,6 +306,20 @@ def _run_as_hardware(pid: int) -> None:
         pass
 
 
+def default_first_port() -> int:
+    """$TDCR_SIM_FIRST_PORT if set, else FIRST_PORT."""
+    text = os.environ.get(FIRST_PORT_ENV)
+    if text is None:
+        return FIRST_PORT
+    try:
+        port = int(text)
+    except ValueError:
+        port = 0
+    if not 1024 <= port <= 65535:
+        raise SimError(f"{FIRST_PORT_ENV}={text!r} is not a UDP port number in 1024..65535")
+    return port
+
+
 def _port_free(port: int) -> bool:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         try:
@@ -348,7 +372,7 @@ def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
 
 
 def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
-          fresh: bool = False, first_port: int = FIRST_PORT, extra_args: tuple[str, ...] = (),
+          fresh: bool = False, first_port: int | None = None, extra_args: tuple[str, ...] = (),
           timeout_s: float = 10.0, assign: bool = True, bus: str = "udp",
           can_drop_rate: float = 0.0, can_corrupt_rate: float = 0.0,
           plant_log: bool = False, binary: str | os.PathLike | None = None) -> SimState:
@@ -397,6 +421,8 @@ def start(robot, robot_label: str, time_scale: float = 1.0, seed: int = 1,
     configs = robot.controller_configs()
     sim_bus = (_start_bus(folder, time_scale, seed, can_drop_rate, can_corrupt_rate)
                if bus == "can" else None)
+    if first_port is None:
+        first_port = default_first_port()
     ports = [sim_bus.port] * len(configs) if sim_bus else _free_ports(len(configs), first_port)
     controllers = []
     for config, port in zip(configs, ports):

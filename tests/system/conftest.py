@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import pathlib
 import shutil
 import subprocess
@@ -16,6 +17,13 @@ REPO = pathlib.Path(__file__).resolve().parents[2]
 # Fast enough to keep the suite short, slow enough that a loaded 2-core CI machine keeps up
 # with the 1 kHz control loop (each sim process then needs about TIME_SCALE x real-time CPU).
 TIME_SCALE = 4.0
+
+# Under pytest-xdist (`make test-system` runs two workers) each worker's sims, and those of the
+# `tdcr sim start` it runs, take their UDP ports from a range of its own: two sims started at the
+# same moment would find the same ports free, and one worker's host could talk to the other's sim.
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
+if _WORKER.startswith("gw"):
+    os.environ[sim.FIRST_PORT_ENV] = str(sim.FIRST_PORT + 200 * (int(_WORKER[2:]) + 1))
 
 
 @pytest.fixture(scope="session")

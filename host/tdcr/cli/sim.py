@@ -23,8 +23,8 @@ def register(subparsers) -> None:
     start.add_argument("--unassigned", action="store_true",
                        help="leave factory-fresh controllers unassigned (to rehearse `tdcr flash`); "
                             "by default each gets the identity of the robot file")
-    start.add_argument("--port", type=int, default=sim.FIRST_PORT,
-                       help=f"first UDP port (default {sim.FIRST_PORT})")
+    start.add_argument("--port", type=int, default=None,
+                       help=f"first UDP port (default ${sim.FIRST_PORT_ENV}, else {sim.FIRST_PORT})")
     start.add_argument("--bus", choices=("udp", "can"), default="udp",
                        help="udp: one UDP port per controller (default); can: every controller on "
                             "one simulated CAN bus on 127.0.0.1 (python-can's socketcand interface)")
