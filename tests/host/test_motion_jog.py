@@ -302,3 +302,20 @@ def test_a_ui_holds_and_releases_a_motion_explicitly():
         sim.command.update_settings(speed=-1.0)
     assert sim.command.settings.speed == 0.005  # a refused change changes nothing
     _check_actuator_limits(sim)
+
+
+def test_tilt_mode_is_refused_aloud_on_a_robot_that_cannot_tilt():
+    """One segment's direction follows from its tip position: tilt with the position held cannot
+    be done, so the mode is refused with a message (1-4 keys) and skipped by Tab, never a silent
+    mode whose keys do nothing."""
+    command = JogCommand(JogSettings(), 3, clock=lambda: 0.0, can_tilt=False)
+    command.set_mode("tilt")
+    assert command.mode == "base" and "no tilt mode" in command.messages[-1]
+    seen = []
+    for _ in range(4):
+        command.next_mode()
+        seen.append(command.mode)
+    assert "tilt" not in seen and set(seen) == {"base", "tip", "actuator"}
+    two_segments = JogCommand(JogSettings(), 6, clock=lambda: 0.0)
+    two_segments.set_mode("tilt")
+    assert two_segments.mode == "tilt"

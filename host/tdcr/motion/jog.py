@@ -116,9 +116,13 @@ class CommandSnapshot:
 class JogCommand:
     """The wanted motion, shared by the key thread and the planner under one lock."""
 
-    def __init__(self, settings: JogSettings, actuators: int, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, settings: JogSettings, actuators: int, clock: Callable[[], float] = time.monotonic,
+                 can_tilt: bool = True):
+        """can_tilt: False for a robot that cannot turn its tip with the position held (one
+        segment: its direction follows from its position); tilt mode is then refused, not silent."""
         self.settings = settings.check()
         self.actuators = actuators
+        self.can_tilt = can_tilt
         self.clock = clock
         self._lock = threading.Condition()
         self._mode = "base"
@@ -208,6 +212,10 @@ class JogCommand:
     def set_mode(self, mode: str) -> None:
         if mode not in MODES:
             raise MotionError(f"unknown jog mode {mode!r} (one of {', '.join(MODES)})")
+        if mode == "tilt" and not self.can_tilt:
+            self.say("no tilt mode: one segment cannot turn its tip with the position held "
+                     "(its direction follows from where the tip is)")
+            return
         with self._lock:
             self._mode = mode
             self._motion = None
@@ -216,7 +224,8 @@ class JogCommand:
         self.say(f"mode: {MODE_TITLES[mode]}")
 
     def next_mode(self) -> None:
-        self.set_mode(MODES[(MODES.index(self.mode) + 1) % len(MODES)])
+        modes = [m for m in MODES if m != "tilt" or self.can_tilt]
+        self.set_mode(modes[(modes.index(self.mode) + 1) % len(modes)])
 
     def select_actuator(self, step: int) -> None:
         with self._lock:
@@ -680,7 +689,8 @@ class JogSession:
             raise MotionError(f"speed scale {speed_scale} must be in (0, 1]: 1 = the actuators' rated speed")
         self.model = model
         self.settings = (settings or JogSettings()).check()
-        self.command = JogCommand(self.settings, model.actuator_count, host_clock)
+        self.command = JogCommand(self.settings, model.actuator_count, host_clock,
+                                  can_tilt=model.segment_count >= 2)
         self.clock = RobotClock(time_scale, host_clock)
         # The seed table is built before streaming, not at the first key (0.5 s on 3 segments).
         model.prepare_ik()
