@@ -37,6 +37,18 @@ def backend(fake, tmp_path):
     b.close()
 
 
+SCENARIO_TIMEOUT_S = 60.0
+
+
+def run(scenario) -> None:
+    """asyncio.run, bounded: a scenario stuck on an await fails naming the await (the chained
+    CancelledError's traceback) instead of hanging the suite. Seen once under load: a scenario
+    waited for minutes until a signal woke it."""
+    async def bounded():
+        await asyncio.wait_for(scenario(), SCENARIO_TIMEOUT_S)
+    asyncio.run(bounded())
+
+
 @contextlib.asynccontextmanager
 async def served(backend, **options):
     dashboard = Dashboard(backend, **options)
@@ -114,7 +126,7 @@ def test_one_page_drives_the_others_watch_and_anyone_stops(backend, fake):
             assert result["ok"] and fake.state == ESTOP
             await a.close()
             await b.close()
-    asyncio.run(scenario())
+    run(scenario)
 
 
 def test_a_driver_leaving_disarms_the_robot(backend, fake):
@@ -133,7 +145,7 @@ def test_a_driver_leaving_disarms_the_robot(backend, fake):
             except AssertionError:
                 raise AssertionError([e["text"] for e in backend.log_since(0)]) from None
             assert dashboard.driver is None
-    asyncio.run(scenario())
+    run(scenario)
 
 
 def test_post_estop_and_api_status(backend, fake):
@@ -146,7 +158,7 @@ def test_post_estop_and_api_status(backend, fake):
             async with session.post(server.make_url("/api/estop")) as response:
                 assert response.status == 200 and (await response.json())["ok"]
             assert fake.state == ESTOP
-    asyncio.run(scenario())
+    run(scenario)
 
 
 def test_pages_from_other_sites_and_hosts_are_refused_and_a_remote_bind_needs_the_token(backend):
@@ -171,7 +183,7 @@ def test_pages_from_other_sites_and_hosts_are_refused_and_a_remote_bind_needs_th
                 assert response.status == 200
             async with session.get(server.make_url("/api/snapshot")) as response:  # the cookie now
                 assert response.status == 200
-    asyncio.run(scenario())
+    run(scenario)
 
 
 def test_actuator_jogs_move_the_cables_by_the_step_and_tilt_needs_two_segments(backend, fake):
@@ -206,7 +218,7 @@ def test_actuator_jogs_move_the_cables_by_the_step_and_tilt_needs_two_segments(b
             result = await receive(a, lambda m: m.get("type") == "result")
             assert not result["ok"] and "malformed" in result["message"]
             await a.close()
-    asyncio.run(scenario())
+    run(scenario)
 
 
 def test_parameters_are_written_with_the_controllers_answer_and_recordings_give_eq8(backend, fake):
@@ -234,7 +246,7 @@ def test_parameters_are_written_with_the_controllers_answer_and_recordings_give_
                 assert response.status == 200 and response.content_type == "image/png"
                 assert (await response.read())[:8] == b"\x89PNG\r\n\x1a\n"
             await a.close()
-    asyncio.run(scenario())
+    run(scenario)
 
 
 @pytest.mark.parametrize("name", ["prototype", "extended"])
