@@ -271,3 +271,20 @@ def test_drawn_shape_is_the_fk_shape_and_each_tendon_is_as_long_as_its_cable(nam
         normals = np.array(segment["disks"])[:, 3:]
         assert np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-4)
     assert backend.shape(cables) is shape  # cached: the page is told nothing changed
+
+
+def test_the_broadcaster_ends_when_cancelled_just_as_telemetry_arrives(backend):
+    """Cancelled in the same loop turn as a telemetry wake-up (constant while a robot streams),
+    the broadcast task must still end: with asyncio.wait_for on Python 3.11 it swallowed the
+    cancellation and the dashboard's shutdown waited for it forever."""
+    async def scenario():
+        dashboard = Dashboard(backend)
+        await dashboard._start_tasks(None)
+        await asyncio.sleep(0.05)  # the broadcaster is waiting for telemetry
+        (task,) = dashboard._tasks
+        dashboard._telemetry.set()
+        task.cancel()
+        done, _ = await asyncio.wait([task], timeout=2.0)
+        assert task in done and task.cancelled(), "the broadcaster kept running after its cancellation"
+        await dashboard._stop_tasks(None)
+    run(scenario)

@@ -168,9 +168,9 @@ class Dashboard:
             self.backend.listeners.remove(self._on_telemetry)
         for task in self._tasks:
             task.cancel()
-        for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+        # Bounded: a task that lost its cancellation must not hold the shutdown forever.
+        if self._tasks:
+            await asyncio.wait(self._tasks, timeout=2.0)
         for pool in (self._commands, self._slow, self._stops):
             pool.shutdown(wait=False)
 
@@ -191,8 +191,12 @@ class Dashboard:
         period = 1.0 / self.rate_hz
         due = 0.0  # frames keep to a grid of `period`, so rate_hz of them come per second
         while True:
-            with contextlib.suppress(asyncio.TimeoutError):
-                await asyncio.wait_for(self._telemetry.wait(), IDLE_FRAME_S)
+            # asyncio.timeout, not wait_for: Python 3.11's wait_for returns normally when it is
+            # cancelled just as its timeout expires, and this loop then never ended (the
+            # dashboard's shutdown waited for it forever; seen in the host tests under load).
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(IDLE_FRAME_S):
+                    await self._telemetry.wait()
             wait = due - time.monotonic()
             if wait > 0:
                 await asyncio.sleep(wait)
