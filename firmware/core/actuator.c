@@ -8,11 +8,22 @@ static float clampf(float x, float lo, float hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
+static void derive(actuator_t *act)
+{
+    const actuator_config_t *cfg = &act->config;
+    act->jump_counts = cfg->jump_mm * cfg->encoder.counts_per_mm;
+    act->stroke_fault_min_mm = cfg->min_mm - cfg->limit_margin_mm;
+    act->stroke_fault_max_mm = cfg->max_mm + cfg->limit_margin_mm;
+    act->direction_window_us = cfg->direction_us / 2u;
+    act->direction_still_us = 2ull * cfg->direction_us;
+}
+
 void actuator_init(actuator_t *act, const actuator_config_t *config, uint16_t raw,
                    uint64_t now_us)
 {
     *act = (actuator_t){0};
     act->config = *config;
+    derive(act);
     encoder_init(&act->encoder, &config->encoder, raw, now_us);
     pid_reset(&act->pid);
 }
@@ -20,15 +31,15 @@ void actuator_init(actuator_t *act, const actuator_config_t *config, uint16_t ra
 void actuator_configure(actuator_t *act, const actuator_config_t *config)
 {
     act->config = *config;
+    derive(act);
     encoder_configure(&act->encoder, &config->encoder);
 }
 
 void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us)
 {
     encoder_update(&act->encoder, raw, now_us);
-    float moved_mm = fabsf((float)encoder_last_delta(&act->encoder)) /
-                     act->config.encoder.counts_per_mm;
-    if (moved_mm > act->config.jump_mm) {
+    /* |delta| / counts_per_mm > jump_mm, in counts */
+    if (fabsf((float)encoder_last_delta(&act->encoder)) > act->jump_counts) {
         act->faults |= FAULT_ENCODER_JUMP;
     }
 }
@@ -88,8 +99,7 @@ static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
     bool implausible = false;
     actuator_drive_t *d = &act->drive;
     if (!track_drive(d, duty, cfg->direction_duty, count, now) && d->direction != 0) {
-        uint32_t window_us = cfg->direction_us / 2u;
-        if ((uint32_t)(now - d->window_us) >= window_us) {
+        if ((uint32_t)(now - d->window_us) >= act->direction_window_us) {
             bool first = d->window_us == d->since_us;
             int32_t progress = (count - d->window_count) * d->direction;
             implausible = !first && progress < -DIRECTION_JITTER_COUNTS;
@@ -99,7 +109,7 @@ static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
     }
     actuator_drive_t *hard = &act->hard_drive;
     if (!track_drive(hard, duty, cfg->stall_duty, count, now) && hard->direction != 0 &&
-        !still_allowed && (uint64_t)(uint32_t)(now - hard->since_us) >= 2ull * cfg->direction_us &&
+        !still_allowed && (uint64_t)(uint32_t)(now - hard->since_us) >= act->direction_still_us &&
         (count - hard->start_count) * hard->direction <= 0) {
         implausible = true;
     }
@@ -147,8 +157,8 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
     if (update_stall(act, duty, now_us)) {
         act->faults |= FAULT_ENCODER_STALL;
     }
-    if ((position > cfg->max_mm + cfg->limit_margin_mm && duty > 0.0f) ||
-        (position < cfg->min_mm - cfg->limit_margin_mm && duty < 0.0f)) {
+    if ((position > act->stroke_fault_max_mm && duty > 0.0f) ||
+        (position < act->stroke_fault_min_mm && duty < 0.0f)) {
         act->faults |= FAULT_STROKE_LIMIT;
     }
     if (following_too_far(act, position, now_us)) {

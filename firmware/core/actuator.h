@@ -57,6 +57,13 @@ typedef struct {
     actuator_drive_t drive;     /* at direction_duty or more: must not count the wrong way  */
     actuator_drive_t hard_drive; /* at stall_duty or more: must count its way at all        */
     fault_mask_t faults;        /* faults seen by this actuator since the controller took them */
+    /* From config, by actuator_init and actuator_configure (the only writers of config), so
+     * the tick compares instead of converting and dividing every time. */
+    float jump_counts;          /* jump_mm in encoder counts                                */
+    float stroke_fault_min_mm;  /* min_mm - limit_margin_mm                                 */
+    float stroke_fault_max_mm;  /* max_mm + limit_margin_mm                                 */
+    uint32_t direction_window_us; /* direction_us / 2: the wrong-way check's window         */
+    uint64_t direction_still_us;  /* 2 * direction_us: the not-at-all check's time          */
 } actuator_t;
 
 /* Start at the current raw encoder count (position 0, unhomed), reference there, output 0. */

@@ -413,7 +413,8 @@ static uint64_t silent_since(const controller_t *c)
     return c->plan_end_us > c->last_setpoint_us ? c->plan_end_us : c->last_setpoint_us;
 }
 
-static void run_armed(controller_t *c, uint64_t now_us, float dt_s)
+/* Returns the faults the actuators saw (for collect_actuator_faults). */
+static fault_mask_t run_armed(controller_t *c, uint64_t now_us, float dt_s)
 {
     uint64_t since = silent_since(c);
     uint64_t quiet = now_us > since ? now_us - since : 0;
@@ -434,17 +435,21 @@ static void run_armed(controller_t *c, uint64_t now_us, float dt_s)
         quiet > (uint64_t)timeout_us + c->settings.watchdog_hold_us) {
         enter(c, CTRL_DISARMED);
         controller_raise(c, FAULT_WATCHDOG_EXPIRED, "disarmed");
-        return;
+        return 0;
     }
+    fault_mask_t seen = 0;
     for (uint8_t s = 0; s < c->segment_count; s++) {
         float vel[ACTUATORS_PER_SEGMENT];
         setpoint_queue_sample(&c->queues[s], now_us, &c->target_mm[s * ACTUATORS_PER_SEGMENT],
                               vel);
         for (uint8_t k = 0; k < ACTUATORS_PER_SEGMENT; k++) {
             uint8_t i = (uint8_t)(s * ACTUATORS_PER_SEGMENT + k);
-            c->duty[i] = actuator_control(&c->actuators[i], c->target_mm[i], vel[k], dt_s, now_us);
+            actuator_t *a = &c->actuators[i];
+            c->duty[i] = actuator_control(a, c->target_mm[i], vel[k], dt_s, now_us);
+            seen |= a->faults;
         }
     }
+    return seen;
 }
 
 static void run_homing(controller_t *c, uint64_t now_us, float dt_s)
@@ -506,8 +511,12 @@ static void run_homing(controller_t *c, uint64_t now_us, float dt_s)
 
 void controller_tick(controller_t *c, const uint16_t raw[], uint64_t now_us, float dt_s)
 {
+    /* Only the actuator functions of this tick set actuator faults (and collecting clears
+     * them): collect when one of them saw something. */
+    fault_mask_t seen = 0;
     for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
         actuator_sense(&c->actuators[i], raw[i], now_us);
+        seen |= c->actuators[i].faults;
     }
     if (c->state == CTRL_BOOT) {
         if (!c->settings.config_valid) {
@@ -517,19 +526,25 @@ void controller_tick(controller_t *c, const uint16_t raw[], uint64_t now_us, flo
             enter(c, CTRL_DISARMED);
         }
     }
-    collect_actuator_faults(c);
+    if (seen != 0) {
+        collect_actuator_faults(c);
+    }
 
     switch (c->state) {
     case CTRL_ARMED:
-        run_armed(c, now_us, dt_s);
+        seen = run_armed(c, now_us, dt_s);
         break;
     case CTRL_HOMING:
         run_homing(c, now_us, dt_s);
+        seen = ~(fault_mask_t)0;   /* not the streaming path: always look */
         break;
     default:
+        seen = 0;
         break;
     }
-    collect_actuator_faults(c);
+    if (seen != 0) {
+        collect_actuator_faults(c);
+    }
     if (!controller_outputs_active(c)) {
         for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
             c->duty[i] = 0.0f;

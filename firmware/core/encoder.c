@@ -1,6 +1,8 @@
 /* Quadrature encoder: 16-bit wrap handling, mm conversion and edge-timed velocity. */
 #include "core/encoder.h"
 
+#include <math.h>
+
 static void record_edge(encoder_t *enc, uint64_t now_us)
 {
     enc->edge_head = (uint8_t)((enc->edge_head + 1) % ENCODER_EDGE_HISTORY);
@@ -12,7 +14,9 @@ static void record_edge(encoder_t *enc, uint64_t now_us)
 }
 
 /* Counts/s over the edges within the window, or over the last edge interval when edges are
- * sparser than the window (the only information there is at very low speed). */
+ * sparser than the window (the only information there is at very low speed). An interval
+ * beyond 2^32 us (71 minutes for one count) reads as standing still: times are converted as
+ * 32-bit (one VCVT on the M4, where a 64-bit conversion is a library call). */
 static float velocity_from_edges(const encoder_t *enc)
 {
     const encoder_edge_t *newest = &enc->edges[enc->edge_head];
@@ -25,10 +29,11 @@ static float velocity_from_edges(const encoder_t *enc)
         }
         oldest_used = e;
     }
-    if (oldest_used == 0 || newest->time_us == oldest_used->time_us) {
+    if (oldest_used == 0 || newest->time_us == oldest_used->time_us ||
+        newest->time_us - oldest_used->time_us > UINT32_MAX) {
         return 0.0f;
     }
-    float dt_s = (float)(newest->time_us - oldest_used->time_us) * 1e-6f;
+    float dt_s = (float)(uint32_t)(newest->time_us - oldest_used->time_us) * 1e-6f;
     return (float)(newest->count - oldest_used->count) / dt_s;
 }
 
@@ -44,14 +49,16 @@ void encoder_configure(encoder_t *enc, const encoder_config_t *config)
         enc->edge_velocity = -enc->edge_velocity;
     }
     enc->config = *config;
+    enc->mm_per_count = 1.0f / config->counts_per_mm;
     encoder_set_position_mm(enc, position_mm);
-    enc->velocity_mm_s = enc->edge_velocity / config->counts_per_mm;
+    enc->velocity_mm_s = enc->edge_velocity * enc->mm_per_count;
 }
 
 void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, uint64_t now_us)
 {
     *enc = (encoder_t){0};
     enc->config = *config;
+    enc->mm_per_count = 1.0f / config->counts_per_mm;
     enc->last_raw = raw;
     enc->edges[0].time_us = now_us;
     enc->edge_count = 1;
@@ -73,46 +80,25 @@ void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
         record_edge(enc, now_us);
         enc->edge_velocity = velocity_from_edges(enc);
     }
-    const encoder_edge_t *newest = &enc->edges[enc->edge_head];
     float velocity = enc->edge_velocity;
-    uint64_t since_edge = now_us - newest->time_us;
+    uint64_t since_edge = now_us - encoder_last_edge_us(enc);
     if (since_edge >= enc->config.standstill_us) {
         velocity = 0.0f;
         enc->edge_velocity = 0.0f;
     } else if (since_edge > 0) {
-        /* No edge for since_edge: the true speed is below one count per that time. */
-        float bound = 1e6f / (float)since_edge;
-        if (velocity > bound) {
-            velocity = bound;
-        } else if (velocity < -bound) {
-            velocity = -bound;
+        /* No edge for since_edge: the true speed is below one count per that time (less than
+         * standstill_us, so 32 bits). Compared as a product: the bound's division is needed
+         * only when it clamps. */
+        float since_s = (float)(uint32_t)since_edge * 1e-6f;
+        if (fabsf(velocity) * since_s > 1.0f) {
+            velocity = velocity > 0.0f ? 1.0f / since_s : -1.0f / since_s;
         }
     }
-    enc->velocity_mm_s = velocity / enc->config.counts_per_mm;
-}
-
-float encoder_position_mm(const encoder_t *enc)
-{
-    return (float)(enc->count - enc->zero_count) / enc->config.counts_per_mm;
+    enc->velocity_mm_s = velocity * enc->mm_per_count;
 }
 
 void encoder_set_position_mm(encoder_t *enc, float position_mm)
 {
     float counts = position_mm * enc->config.counts_per_mm;
     enc->zero_count = enc->count - (int32_t)(counts >= 0.0f ? counts + 0.5f : counts - 0.5f);
-}
-
-float encoder_velocity_mm_s(const encoder_t *enc)
-{
-    return enc->velocity_mm_s;
-}
-
-int32_t encoder_last_delta(const encoder_t *enc)
-{
-    return enc->last_delta;
-}
-
-uint64_t encoder_last_edge_us(const encoder_t *enc)
-{
-    return enc->edges[enc->edge_head].time_us;
 }

@@ -38,6 +38,8 @@ typedef struct {
     uint8_t edge_count;
     float edge_velocity;            /* counts/s over the recent edges                       */
     float velocity_mm_s;
+    float mm_per_count;             /* 1 / counts_per_mm, set with the configuration: the tick
+                                       multiplies (a division is 14 cycles on the M4's FPU) */
 } encoder_t;
 
 /* Start from the current raw counter reading: position 0 mm, velocity 0. */
@@ -50,18 +52,30 @@ void encoder_configure(encoder_t *enc, const encoder_config_t *config);
 void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us);
 
 /* Position in mm relative to the zero set by encoder_set_position_mm. */
-float encoder_position_mm(const encoder_t *enc);
+static inline float encoder_position_mm(const encoder_t *enc)
+{
+    return (float)(enc->count - enc->zero_count) * enc->mm_per_count;
+}
 
 /* Declare the current position to be position_mm (homing). */
 void encoder_set_position_mm(encoder_t *enc, float position_mm);
 
 /* Velocity estimate in mm/s (positive = extending). */
-float encoder_velocity_mm_s(const encoder_t *enc);
+static inline float encoder_velocity_mm_s(const encoder_t *enc)
+{
+    return enc->velocity_mm_s;
+}
 
 /* Count change (direction applied) seen by the latest encoder_update. */
-int32_t encoder_last_delta(const encoder_t *enc);
+static inline int32_t encoder_last_delta(const encoder_t *enc)
+{
+    return enc->last_delta;
+}
 
 /* Time of the latest count change (or of init if none). */
-uint64_t encoder_last_edge_us(const encoder_t *enc);
+static inline uint64_t encoder_last_edge_us(const encoder_t *enc)
+{
+    return enc->edges[enc->edge_head].time_us;
+}
 
 #endif /* TDCR_CORE_ENCODER_H */

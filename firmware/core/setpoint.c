@@ -9,12 +9,21 @@ static setpoint_t *item(setpoint_queue_t *q, uint8_t i)
     return &q->items[(q->head + i) % SETPOINT_QUEUE_LEN];
 }
 
+/* Microseconds as float without the Cortex-M4's library call for a 64-bit conversion: spans
+ * and elapsed times fit 32 bits (the controller takes points at most LEAD_MAX ahead). */
+static float us_to_float(uint64_t us)
+{
+    return (us >> 32) == 0 ? (float)(uint32_t)us
+                           : (float)(uint32_t)(us >> 32) * 4294967296.0f + (float)(uint32_t)us;
+}
+
 void setpoint_queue_reset(setpoint_queue_t *q, uint8_t actuator_count, uint64_t now_us,
                           const float position_mm[])
 {
     q->actuator_count = actuator_count > SETPOINT_VALUES ? SETPOINT_VALUES : actuator_count;
     q->head = 0;
     q->count = 0;
+    q->piece_ready = false;
     q->anchor.time_us = now_us;
     for (uint8_t i = 0; i < SETPOINT_VALUES; i++) {
         q->anchor.position_mm[i] = i < q->actuator_count ? position_mm[i] : 0.0f;
@@ -69,6 +78,7 @@ setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
         q->anchor.position_mm[i] = current[i];
         q->anchor.velocity_mm_s[i] = current_velocity[i];
     }
+    q->piece_ready = false;
     /* A plan restart: drop queued points that are not before the new one. */
     while (q->count > 0 && item(q, (uint8_t)(q->count - 1))->time_us >= clean.time_us) {
         q->count--;
@@ -83,35 +93,56 @@ setpoint_result_t setpoint_queue_push(setpoint_queue_t *q, const setpoint_t *sp,
     return SETPOINT_ACCEPTED;
 }
 
+/* The piece from the anchor to the next point: anchor.time_us < next->time_us. */
+static void derive_piece(setpoint_queue_t *q, const setpoint_t *next)
+{
+    float span_us = us_to_float(next->time_us - q->anchor.time_us);
+    float per_s = 1e6f / span_us;
+    q->piece_end_us = next->time_us;
+    q->piece_per_us = 1.0f / span_us;
+    for (uint8_t i = 0; i < q->actuator_count; i++) {
+        float delta = next->position_mm[i] - q->anchor.position_mm[i];
+        q->piece_delta_mm[i] = delta;
+        if (next->velocity_valid) {
+            q->piece_velocity_mm_s[i] = q->anchor.velocity_mm_s[i];
+            q->piece_dvelocity_mm_s[i] = next->velocity_mm_s[i] - q->anchor.velocity_mm_s[i];
+        } else {
+            q->piece_velocity_mm_s[i] = delta * per_s;
+            q->piece_dvelocity_mm_s[i] = 0.0f;
+        }
+    }
+    q->piece_ready = true;
+}
+
 void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float position_mm[],
                            float velocity_mm_s[])
 {
-    while (q->count > 0 && item(q, 0)->time_us <= now_us) {
-        q->anchor = *item(q, 0);
-        q->head = (uint8_t)((q->head + 1) % SETPOINT_QUEUE_LEN);
-        q->count--;
-    }
-    if (q->count == 0) {
-        for (uint8_t i = 0; i < q->actuator_count; i++) {
-            position_mm[i] = q->anchor.position_mm[i];
-            if (velocity_mm_s != NULL) {
-                velocity_mm_s[i] = 0.0f;
-            }
+    if (!q->piece_ready || now_us >= q->piece_end_us) {
+        while (q->count > 0 && item(q, 0)->time_us <= now_us) {
+            q->anchor = *item(q, 0);
+            q->head = (uint8_t)((q->head + 1) % SETPOINT_QUEUE_LEN);
+            q->count--;
+            q->piece_ready = false;
         }
-        return;
+        if (q->count == 0) {
+            for (uint8_t i = 0; i < q->actuator_count; i++) {
+                position_mm[i] = q->anchor.position_mm[i];
+                if (velocity_mm_s != NULL) {
+                    velocity_mm_s[i] = 0.0f;
+                }
+            }
+            return;
+        }
+        if (!q->piece_ready) {
+            derive_piece(q, item(q, 0));
+        }
     }
-    const setpoint_t *next = item(q, 0);
-    /* Here anchor.time_us <= now_us < next->time_us, so the span is > 0. */
-    float span_s = (float)(next->time_us - q->anchor.time_us) * 1e-6f;
-    float fraction = (float)(now_us - q->anchor.time_us) * 1e-6f / span_s;
-    for (uint8_t i = 0; i < q->actuator_count; i++) {
-        float a = q->anchor.position_mm[i];
-        position_mm[i] = a + fraction * (next->position_mm[i] - a);
+    /* Here anchor.time_us <= now_us < the next point's time, so 0 <= fraction < 1. */
+    const float fraction = us_to_float(now_us - q->anchor.time_us) * q->piece_per_us;
+    for (uint8_t i = 0; i < SETPOINT_VALUES && i < q->actuator_count; i++) {
+        position_mm[i] = q->anchor.position_mm[i] + fraction * q->piece_delta_mm[i];
         if (velocity_mm_s != NULL) {
-            float va = q->anchor.velocity_mm_s[i];
-            velocity_mm_s[i] = next->velocity_valid
-                                   ? va + fraction * (next->velocity_mm_s[i] - va)
-                                   : (next->position_mm[i] - a) / span_s;
+            velocity_mm_s[i] = q->piece_velocity_mm_s[i] + fraction * q->piece_dvelocity_mm_s[i];
         }
     }
 }

@@ -45,6 +45,16 @@ typedef struct {
     uint8_t head;
     uint8_t count;
     uint32_t accepted, rejected, late;  /* counters reported in telemetry                   */
+    /* The piece being interpolated (anchor to the next point), derived once when either
+     * changes rather than every tick: a tick then multiplies, never divides. */
+    bool piece_ready;
+    uint64_t piece_end_us;                 /* the next point's time                        */
+    float piece_per_us;                    /* 1 / (next - anchor) time                     */
+    float piece_delta_mm[SETPOINT_VALUES]; /* next - anchor position                       */
+    /* velocity = piece_velocity_mm_s + fraction * piece_dvelocity_mm_s: the anchor's and the
+     * change to the next point's with velocities, else the line's slope and 0 */
+    float piece_velocity_mm_s[SETPOINT_VALUES];
+    float piece_dvelocity_mm_s[SETPOINT_VALUES];
 } setpoint_queue_t;
 
 /* Empty the queue and hold position_mm from now_us on. */
