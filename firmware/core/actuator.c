@@ -35,13 +35,30 @@ void actuator_configure(actuator_t *act, const actuator_config_t *config)
     encoder_configure(&act->encoder, &config->encoder);
 }
 
-void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us)
+/* Inlined into the loop over the actuators, the one caller (see actuator_sense_all). */
+static inline __attribute__((always_inline)) void sense(actuator_t *act, uint16_t raw, uint64_t now_us)
 {
     encoder_update(&act->encoder, raw, now_us);
     /* |delta| / counts_per_mm > jump_mm, in counts */
     if (fabsf((float)encoder_last_delta(&act->encoder)) > act->jump_counts) {
         act->faults |= FAULT_ENCODER_JUMP;
     }
+}
+
+void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us)
+{
+    (void)actuator_sense_all(act, 1, &raw, now_us);
+}
+
+fault_mask_t actuator_sense_all(actuator_t act[], uint8_t count, const uint16_t raw[],
+                                uint64_t now_us)
+{
+    fault_mask_t seen = 0;
+    for (uint8_t i = 0; i < count; i++) {
+        sense(&act[i], raw[i], now_us);
+        seen |= act[i].faults;
+    }
+    return seen;
 }
 
 /* Stall: driving hard enough to move, yet no edge since driving started or since the last
@@ -90,7 +107,7 @@ static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_
  *   began. Unlike the stall check, counts rocking back and forth (a broken encoder channel) do
  *   not pass for motion.
  */
-static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
+static inline bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
                                   bool still_allowed)
 {
     const actuator_config_t *cfg = &act->config;
@@ -127,8 +144,9 @@ static bool following_too_far(actuator_t *act, float position_mm, uint64_t now_u
     return far && now_us - act->following_far_since_us >= act->config.follow_error_us;
 }
 
-float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
-                       uint64_t now_us)
+/* Inlined into the loop over the actuators, the one caller (see actuator_sense_all). */
+static inline __attribute__((always_inline)) float control(actuator_t *act, float target_mm, float target_velocity_mm_s,
+                            float dt_s, uint64_t now_us)
 {
     const actuator_config_t *cfg = &act->config;
     float goal = clampf(target_mm, cfg->min_mm, cfg->max_mm);
@@ -169,6 +187,26 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
     }
     act->duty = duty;
     return duty;
+}
+
+float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
+                       uint64_t now_us)
+{
+    float duty;
+    (void)actuator_control_all(act, 1, &target_mm, &target_velocity_mm_s, dt_s, now_us, &duty);
+    return duty;
+}
+
+fault_mask_t actuator_control_all(actuator_t act[], uint8_t count, const float target_mm[],
+                                  const float target_velocity_mm_s[], float dt_s,
+                                  uint64_t now_us, float duty[])
+{
+    fault_mask_t seen = 0;
+    for (uint8_t i = 0; i < count; i++) {
+        duty[i] = control(&act[i], target_mm[i], target_velocity_mm_s[i], dt_s, now_us);
+        seen |= act[i].faults;
+    }
+    return seen;
 }
 
 bool actuator_home_step(actuator_t *act, uint64_t now_us)

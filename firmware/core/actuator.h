@@ -76,6 +76,11 @@ void actuator_configure(actuator_t *act, const actuator_config_t *config);
 /* Read the encoder; sets FAULT_ENCODER_JUMP if it moved implausibly far since the last read. */
 void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
 
+/* actuator_sense for act[0..count) with raw[i]; returns the faults they hold now. One call
+ * for all of the tick's actuators: a call per actuator cost the tick a tenth of its time. */
+fault_mask_t actuator_sense_all(actuator_t act[], uint8_t count, const uint16_t raw[],
+                                uint64_t now_us);
+
 /* Follow target_mm moving at target_velocity_mm_s (clamped to the soft limits, rate-limited
  * to speed_max) for dt_s seconds; returns the duty -1..1. Sets FAULT_ENCODER_STALL when
  * driving without motion, FAULT_STROKE_LIMIT when driving outward beyond a limit,
@@ -89,6 +94,11 @@ void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
  * come from the encoder, reveal it. */
 float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
                        uint64_t now_us);
+
+/* actuator_control for act[0..count), duty[i] its result; returns the faults they hold now. */
+fault_mask_t actuator_control_all(actuator_t act[], uint8_t count, const float target_mm[],
+                                  const float target_velocity_mm_s[], float dt_s,
+                                  uint64_t now_us, float duty[]);
 
 /* Drive toward the retracted end stop at home_duty; returns true once it has stalled there
  * (no edge for stall_us), at which point the position is set to 0 and the output to 0. Sets

@@ -25,18 +25,19 @@ void control_init(control_t *c, const controller_settings_t *settings,
 void control_write_outputs(control_t *c)
 {
     const controller_t *ctrl = &c->controller;
-    bool active = controller_outputs_active(ctrl);
-    if (!active) {
-        hal_driver_enable(false);   /* off before the duties, which are 0 then anyway */
+    if (!controller_outputs_active(ctrl)) {
+        hal_driver_enable(false);   /* off before the duties */
+        for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
+            hal_pwm_set(i, 0);
+        }
+        return;
     }
     for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
-        float duty = active ? ctrl->duty[i] : 0.0f;
+        float duty = ctrl->duty[i];
         duty = duty > 1.0f ? 1.0f : (duty < -1.0f ? -1.0f : duty);
         hal_pwm_set(i, (int16_t)(duty * (float)HAL_PWM_MAX));
     }
-    if (active) {
-        hal_driver_enable(true);
-    }
+    hal_driver_enable(true);
 }
 
 /* The window's largest start lateness, kept in descending order (CONTROL_LATE_TOP of them). */
@@ -92,7 +93,11 @@ void control_tick(control_t *c, uint32_t since_due_us)
         if (due + period / 2u < expected) {
             return;   /* a second interrupt for one period: that period has had its tick */
         }
-        skipped = (uint32_t)((due + period / 2u - expected) / period);
+        /* In 32 bits (the M4 divides 64-bit integers in a library call): a gap beyond 71
+         * minutes counts as 71 minutes of missed periods. */
+        uint64_t beyond = due + period / 2u - expected;
+        skipped = beyond < period ? 0u
+                                  : (beyond > UINT32_MAX ? UINT32_MAX : (uint32_t)beyond) / period;
         /* Measured on the timer's own clock (since_due_us), plus the periods that had no tick:
          * hal_micros may run from another clock (QEMU's TIM5), so now - expected could even be
          * negative for an interrupt that came on time. */
@@ -139,9 +144,9 @@ void control_tick(control_t *c, uint32_t since_due_us)
 
     /* Sampled before the controller runs, so the tick that sees the button computes 0. */
     controller_estop_input(ctrl, hal_estop_input(), now);
-    uint16_t raw[MAX_ACTUATORS];
-    for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
-        raw[i] = i < ctrl->settings.actuator_count ? hal_encoder_count(i) : 0;
+    uint16_t raw[MAX_ACTUATORS] = {0};
+    for (uint8_t i = 0; i < ctrl->settings.actuator_count; i++) {
+        raw[i] = hal_encoder_count(i);
     }
     controller_tick(ctrl, raw, now, (float)gap_us * 1e-6f);
     control_write_outputs(c);

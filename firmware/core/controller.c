@@ -428,8 +428,9 @@ static fault_mask_t run_armed(controller_t *c, uint64_t now_us, float dt_s)
         for (uint8_t s = 0; s < c->segment_count; s++) {
             setpoint_queue_flush(&c->queues[s], now_us);
         }
+        /* In 32 bits: the M4 divides 64-bit integers in a library call. */
         events_post(EVENT_WARNING, "no setpoint for %lu ms: holding",
-                    (unsigned long)(quiet / 1000));
+                    (unsigned long)((quiet > UINT32_MAX ? UINT32_MAX : (uint32_t)quiet) / 1000u));
     }
     if (c->watchdog_holding &&
         quiet > (uint64_t)timeout_us + c->settings.watchdog_hold_us) {
@@ -437,19 +438,13 @@ static fault_mask_t run_armed(controller_t *c, uint64_t now_us, float dt_s)
         controller_raise(c, FAULT_WATCHDOG_EXPIRED, "disarmed");
         return 0;
     }
-    fault_mask_t seen = 0;
+    float vel[MAX_ACTUATORS];
     for (uint8_t s = 0; s < c->segment_count; s++) {
-        float vel[ACTUATORS_PER_SEGMENT];
         setpoint_queue_sample(&c->queues[s], now_us, &c->target_mm[s * ACTUATORS_PER_SEGMENT],
-                              vel);
-        for (uint8_t k = 0; k < ACTUATORS_PER_SEGMENT; k++) {
-            uint8_t i = (uint8_t)(s * ACTUATORS_PER_SEGMENT + k);
-            actuator_t *a = &c->actuators[i];
-            c->duty[i] = actuator_control(a, c->target_mm[i], vel[k], dt_s, now_us);
-            seen |= a->faults;
-        }
+                              &vel[s * ACTUATORS_PER_SEGMENT]);
     }
-    return seen;
+    return actuator_control_all(c->actuators, (uint8_t)(c->segment_count * ACTUATORS_PER_SEGMENT),
+                                c->target_mm, vel, dt_s, now_us, c->duty);
 }
 
 static void run_homing(controller_t *c, uint64_t now_us, float dt_s)
@@ -513,11 +508,7 @@ void controller_tick(controller_t *c, const uint16_t raw[], uint64_t now_us, flo
 {
     /* Only the actuator functions of this tick set actuator faults (and collecting clears
      * them): collect when one of them saw something. */
-    fault_mask_t seen = 0;
-    for (uint8_t i = 0; i < c->settings.actuator_count; i++) {
-        actuator_sense(&c->actuators[i], raw[i], now_us);
-        seen |= c->actuators[i].faults;
-    }
+    fault_mask_t seen = actuator_sense_all(c->actuators, c->settings.actuator_count, raw, now_us);
     if (c->state == CTRL_BOOT) {
         if (!c->settings.config_valid) {
             controller_raise(c, FAULT_CONFIG_INVALID, "see parameters");

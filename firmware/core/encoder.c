@@ -1,8 +1,6 @@
 /* Quadrature encoder: 16-bit wrap handling, mm conversion and edge-timed velocity. */
 #include "core/encoder.h"
 
-#include <math.h>
-
 static void record_edge(encoder_t *enc, uint64_t now_us)
 {
     enc->edge_head = (uint8_t)((enc->edge_head + 1) % ENCODER_EDGE_HISTORY);
@@ -64,37 +62,11 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
     enc->edge_count = 1;
 }
 
-void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
+void encoder_edge(encoder_t *enc, int32_t delta, uint64_t now_us)
 {
-    /* Modular 16-bit difference: correct across wrap as long as the counter moves less than
-     * 32767 counts between two updates (at 1 kHz that is 32 m/s). */
-    int32_t delta = (int16_t)(uint16_t)(raw - enc->last_raw);
-    enc->last_raw = raw;
-    if (enc->config.reversed) {
-        delta = -delta;
-    }
-    enc->last_delta = delta;
-
-    if (delta != 0) {
-        enc->count += delta;
-        record_edge(enc, now_us);
-        enc->edge_velocity = velocity_from_edges(enc);
-    }
-    float velocity = enc->edge_velocity;
-    uint64_t since_edge = now_us - encoder_last_edge_us(enc);
-    if (since_edge >= enc->config.standstill_us) {
-        velocity = 0.0f;
-        enc->edge_velocity = 0.0f;
-    } else if (since_edge > 0) {
-        /* No edge for since_edge: the true speed is below one count per that time (less than
-         * standstill_us, so 32 bits). Compared as a product: the bound's division is needed
-         * only when it clamps. */
-        float since_s = (float)(uint32_t)since_edge * 1e-6f;
-        if (fabsf(velocity) * since_s > 1.0f) {
-            velocity = velocity > 0.0f ? 1.0f / since_s : -1.0f / since_s;
-        }
-    }
-    enc->velocity_mm_s = velocity * enc->mm_per_count;
+    enc->count += delta;
+    record_edge(enc, now_us);
+    enc->edge_velocity = velocity_from_edges(enc);
 }
 
 void encoder_set_position_mm(encoder_t *enc, float position_mm)

@@ -2,6 +2,7 @@
 #ifndef TDCR_CORE_ENCODER_H
 #define TDCR_CORE_ENCODER_H
 
+#include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -48,8 +49,42 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
 /* Replace the configuration (counts/mm, direction, windows) keeping the extended count. */
 void encoder_configure(encoder_t *enc, const encoder_config_t *config);
 
-/* Take a new raw counter reading at time now_us; call at the control rate. */
-void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us);
+/* encoder_update's rare path: the count moved by delta (!= 0) at now_us. */
+void encoder_edge(encoder_t *enc, int32_t delta, uint64_t now_us);
+
+static inline uint64_t encoder_last_edge_us(const encoder_t *enc);
+
+/* Take a new raw counter reading at time now_us; call at the control rate. Inline: the tick
+ * runs it for every actuator every period, and most periods see no edge. */
+static inline void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
+{
+    /* Modular 16-bit difference: correct across wrap as long as the counter moves less than
+     * 32767 counts between two updates (at 1 kHz that is 32 m/s). */
+    int32_t delta = (int16_t)(uint16_t)(raw - enc->last_raw);
+    enc->last_raw = raw;
+    if (enc->config.reversed) {
+        delta = -delta;
+    }
+    enc->last_delta = delta;
+    if (delta != 0) {
+        encoder_edge(enc, delta, now_us);
+    }
+    float velocity = enc->edge_velocity;
+    uint64_t since_edge = now_us - encoder_last_edge_us(enc);
+    if (since_edge >= enc->config.standstill_us) {
+        velocity = 0.0f;
+        enc->edge_velocity = 0.0f;
+    } else if (since_edge > 0) {
+        /* No edge for since_edge: the true speed is below one count per that time (less than
+         * standstill_us, so 32 bits: one VCVT on the M4, a library call in 64). Compared as a
+         * product: the bound's division is needed only when it clamps. */
+        float since_s = (float)(uint32_t)since_edge * 1e-6f;
+        if (fabsf(velocity) * since_s > 1.0f) {
+            velocity = velocity > 0.0f ? 1.0f / since_s : -1.0f / since_s;
+        }
+    }
+    enc->velocity_mm_s = velocity * enc->mm_per_count;
+}
 
 /* Position in mm relative to the zero set by encoder_set_position_mm. */
 static inline float encoder_position_mm(const encoder_t *enc)
