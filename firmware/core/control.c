@@ -34,7 +34,11 @@ void control_write_outputs(control_t *c)
     }
     for (uint8_t i = 0; i < MAX_ACTUATORS; i++) {
         float duty = ctrl->duty[i];
-        duty = duty > 1.0f ? 1.0f : (duty < -1.0f ? -1.0f : duty);
+        if (duty > 1.0f) {
+            duty = 1.0f;
+        } else if (duty < -1.0f) {
+            duty = -1.0f;
+        }
         hal_pwm_set(i, (int16_t)(duty * (float)HAL_PWM_MAX));
     }
     hal_driver_enable(true);
@@ -145,7 +149,8 @@ void control_tick(control_t *c, uint32_t since_due_us)
     /* Sampled before the controller runs, so the tick that sees the button computes 0. */
     controller_estop_input(ctrl, hal_estop_input(), now);
     uint16_t raw[MAX_ACTUATORS] = {0};
-    for (uint8_t i = 0; i < ctrl->settings.actuator_count; i++) {
+    const uint8_t actuators = ctrl->settings.actuator_count;
+    for (uint8_t i = 0; i < actuators; i++) {
         raw[i] = hal_encoder_count(i);
     }
     controller_tick(ctrl, raw, now, (float)gap_us * 1e-6f);
