@@ -1,6 +1,8 @@
 /* Quadrature encoder: 16-bit wrap handling, mm conversion and edge-timed velocity. */
 #include "core/encoder.h"
 
+#include <math.h>
+
 static void record_edge(encoder_t *enc, uint64_t now_us)
 {
     enc->edge_head = (uint8_t)((enc->edge_head + 1) % ENCODER_EDGE_HISTORY);
@@ -35,6 +37,38 @@ static float velocity_from_edges(const encoder_t *enc)
     return (float)(newest->count - oldest_used->count) / dt_s;
 }
 
+/* After edge_velocity or the configuration changed. unbounded_us is a little short of one
+ * count at edge_velocity (0.1 %, far beyond float rounding), so below it the bound surely
+ * does not clamp and the velocity is edge_velocity as it is. */
+static void derive_velocity(encoder_t *enc)
+{
+    enc->edge_velocity_mm_s = enc->edge_velocity * enc->mm_per_count;
+    float unbounded_us = 0.999e6f / fabsf(enc->edge_velocity);   /* inf at 0 */
+    enc->unbounded_us = unbounded_us < (float)enc->config.standstill_us ? (uint32_t)unbounded_us
+                                                                       : enc->config.standstill_us;
+}
+
+void encoder_bound_velocity(encoder_t *enc, uint64_t since_edge_us)
+{
+    float velocity = enc->edge_velocity;
+    if (since_edge_us >= enc->config.standstill_us) {
+        velocity = 0.0f;
+        if (enc->edge_velocity != 0.0f) {
+            enc->edge_velocity = 0.0f;
+            derive_velocity(enc);
+        }
+    } else if (since_edge_us > 0) {
+        /* No edge for since_edge: the true speed is below one count per that time (less than
+         * standstill_us, so 32 bits: one VCVT on the M4, a library call in 64). Compared as a
+         * product: the bound's division is needed only when it clamps. */
+        float since_s = (float)(uint32_t)since_edge_us * 1e-6f;
+        if (fabsf(velocity) * since_s > 1.0f) {
+            velocity = velocity > 0.0f ? 1.0f / since_s : -1.0f / since_s;
+        }
+    }
+    enc->velocity_mm_s = velocity * enc->mm_per_count;
+}
+
 void encoder_configure(encoder_t *enc, const encoder_config_t *config)
 {
     /* The actuator does not move when its parameters change: keep the position in mm. */
@@ -49,7 +83,8 @@ void encoder_configure(encoder_t *enc, const encoder_config_t *config)
     enc->config = *config;
     enc->mm_per_count = 1.0f / config->counts_per_mm;
     encoder_set_position_mm(enc, position_mm);
-    enc->velocity_mm_s = enc->edge_velocity * enc->mm_per_count;
+    derive_velocity(enc);
+    enc->velocity_mm_s = enc->edge_velocity_mm_s;
 }
 
 void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, uint64_t now_us)
@@ -57,6 +92,7 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
     *enc = (encoder_t){0};
     enc->config = *config;
     enc->mm_per_count = 1.0f / config->counts_per_mm;
+    derive_velocity(enc);
     enc->last_raw = raw;
     enc->edges[0].time_us = now_us;
     enc->edge_count = 1;
@@ -67,6 +103,7 @@ void encoder_edge(encoder_t *enc, int32_t delta, uint64_t now_us)
     enc->count += delta;
     record_edge(enc, now_us);
     enc->edge_velocity = velocity_from_edges(enc);
+    derive_velocity(enc);
 }
 
 void encoder_set_position_mm(encoder_t *enc, float position_mm)

@@ -39,8 +39,12 @@ typedef struct {
     uint8_t edge_count;
     float edge_velocity;            /* counts/s over the recent edges                       */
     float velocity_mm_s;
-    float mm_per_count;             /* 1 / counts_per_mm, set with the configuration: the tick
-                                       multiplies (a division is 14 cycles on the M4's FPU) */
+    /* Derived when the configuration or edge_velocity changes, so a tick without an edge
+     * mostly copies a value (a division is 14 cycles on the M4's FPU): */
+    float mm_per_count;             /* 1 / counts_per_mm                                    */
+    float edge_velocity_mm_s;       /* edge_velocity * mm_per_count                         */
+    uint32_t unbounded_us;          /* while the latest edge is younger than this, neither
+                                       standstill_us nor the one-count bound applies         */
 } encoder_t;
 
 /* Start from the current raw counter reading: position 0 mm, velocity 0. */
@@ -49,8 +53,10 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
 /* Replace the configuration (counts/mm, direction, windows) keeping the extended count. */
 void encoder_configure(encoder_t *enc, const encoder_config_t *config);
 
-/* encoder_update's rare path: the count moved by delta (!= 0) at now_us. */
+/* encoder_update's rare paths: the count moved by delta (!= 0) at now_us; the latest edge
+ * is since_edge_us old, beyond unbounded_us. */
 void encoder_edge(encoder_t *enc, int32_t delta, uint64_t now_us);
+void encoder_bound_velocity(encoder_t *enc, uint64_t since_edge_us);
 
 static inline uint64_t encoder_last_edge_us(const encoder_t *enc);
 
@@ -69,21 +75,12 @@ static inline void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
     if (delta != 0) {
         encoder_edge(enc, delta, now_us);
     }
-    float velocity = enc->edge_velocity;
     uint64_t since_edge = now_us - encoder_last_edge_us(enc);
-    if (since_edge >= enc->config.standstill_us) {
-        velocity = 0.0f;
-        enc->edge_velocity = 0.0f;
-    } else if (since_edge > 0) {
-        /* No edge for since_edge: the true speed is below one count per that time (less than
-         * standstill_us, so 32 bits: one VCVT on the M4, a library call in 64). Compared as a
-         * product: the bound's division is needed only when it clamps. */
-        float since_s = (float)(uint32_t)since_edge * 1e-6f;
-        if (fabsf(velocity) * since_s > 1.0f) {
-            velocity = velocity > 0.0f ? 1.0f / since_s : -1.0f / since_s;
-        }
+    if (since_edge < enc->unbounded_us) {
+        enc->velocity_mm_s = enc->edge_velocity_mm_s;
+    } else {
+        encoder_bound_velocity(enc, since_edge);
     }
-    enc->velocity_mm_s = velocity * enc->mm_per_count;
 }
 
 /* Position in mm relative to the zero set by encoder_set_position_mm. */
