@@ -63,9 +63,14 @@ fault_mask_t actuator_sense_all(actuator_t act[], uint8_t count, const uint16_t 
 
 /* Stall: driving hard enough to move, yet no edge since driving started or since the last
  * edge, whichever is later, for stall_us. */
-static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
+/* |duty| at or above stall_duty: what the stall check and the hard drive both watch. */
+static inline bool driving_hard(const actuator_t *act, float duty)
 {
-    bool driving = fabsf(duty) >= act->config.stall_duty;
+    return fabsf(duty) >= act->config.stall_duty;
+}
+
+static bool update_stall(actuator_t *act, bool driving, uint64_t now_us)
+{
     if (driving && !act->driving) {
         act->driving_since_us = now_us;
     }
@@ -83,10 +88,8 @@ static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
 #define DIRECTION_JITTER_COUNTS 1
 
 /* A drive: a run of ticks at |duty| >= threshold with one sign. Returns true when it began. */
-static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_t count,
-                        uint32_t now_us)
+static bool track_drive(actuator_drive_t *d, int8_t direction, int32_t count, uint32_t now_us)
 {
-    int8_t direction = duty >= threshold ? 1 : (duty <= -threshold ? -1 : 0);
     if (direction == d->direction) {
         return false;
     }
@@ -107,15 +110,17 @@ static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_
  *   began. Unlike the stall check, counts rocking back and forth (a broken encoder channel) do
  *   not pass for motion.
  */
-static inline bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
-                                  bool still_allowed)
+static inline bool direction_implausible(actuator_t *act, float duty, bool driving,
+                                         uint64_t now_us, bool still_allowed)
 {
     const actuator_config_t *cfg = &act->config;
     int32_t count = act->encoder.count;
     uint32_t now = (uint32_t)now_us;
     bool implausible = false;
     actuator_drive_t *d = &act->drive;
-    if (!track_drive(d, duty, cfg->direction_duty, count, now) && d->direction != 0) {
+    const float threshold = cfg->direction_duty;
+    int8_t direction = duty >= threshold ? 1 : (duty <= -threshold ? -1 : 0);
+    if (!track_drive(d, direction, count, now) && d->direction != 0) {
         if ((uint32_t)(now - d->window_us) >= act->direction_window_us) {
             bool first = d->window_us == d->since_us;
             int32_t progress = (count - d->window_count) * d->direction;
@@ -124,8 +129,11 @@ static inline bool direction_implausible(actuator_t *act, float duty, uint64_t n
             d->window_us = now;
         }
     }
+    /* As above at stall_duty: with |duty| >= stall_duty (driving), duty >= stall_duty or
+     * duty <= -stall_duty, whatever the threshold's sign; without, neither. */
     actuator_drive_t *hard = &act->hard_drive;
-    if (!track_drive(hard, duty, cfg->stall_duty, count, now) && hard->direction != 0 &&
+    int8_t hard_direction = driving ? (duty >= cfg->stall_duty ? 1 : -1) : 0;
+    if (!track_drive(hard, hard_direction, count, now) && hard->direction != 0 &&
         !still_allowed && (uint64_t)(uint32_t)(now - hard->since_us) >= act->direction_still_us &&
         (count - hard->start_count) * hard->direction <= 0) {
         implausible = true;
@@ -172,7 +180,8 @@ static inline __attribute__((always_inline)) float control(actuator_t *act, floa
     float position = encoder_position_mm(&act->encoder);
     float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm, velocity, position,
                             encoder_velocity_mm_s(&act->encoder), dt_s);
-    if (update_stall(act, duty, now_us)) {
+    const bool driving = driving_hard(act, duty);
+    if (update_stall(act, driving, now_us)) {
         act->faults |= FAULT_ENCODER_STALL;
     }
     if ((position > act->stroke_fault_max_mm && duty > 0.0f) ||
@@ -182,7 +191,7 @@ static inline __attribute__((always_inline)) float control(actuator_t *act, floa
     if (following_too_far(act, position, now_us)) {
         act->faults |= FAULT_FOLLOWING_ERROR;
     }
-    if (direction_implausible(act, duty, now_us, false)) {
+    if (direction_implausible(act, duty, driving, now_us, false)) {
         act->faults |= FAULT_ENCODER_DIRECTION;
     }
     act->duty = duty;
@@ -212,10 +221,11 @@ fault_mask_t actuator_control_all(actuator_t act[], uint8_t count, const float t
 bool actuator_home_step(actuator_t *act, uint64_t now_us)
 {
     float duty = -act->config.home_duty;
-    if (direction_implausible(act, duty, now_us, true)) {
+    const bool driving = driving_hard(act, duty);
+    if (direction_implausible(act, duty, driving, now_us, true)) {
         act->faults |= FAULT_ENCODER_DIRECTION;
     }
-    if (update_stall(act, duty, now_us)) {
+    if (update_stall(act, driving, now_us)) {
         /* The end stop is reached: this is position 0. */
         encoder_set_position_mm(&act->encoder, 0.0f);
         actuator_stop(act);

@@ -8,6 +8,7 @@ static void record_edge(encoder_t *enc, uint64_t now_us)
     enc->edge_head = (uint8_t)((enc->edge_head + 1) % ENCODER_EDGE_HISTORY);
     enc->edges[enc->edge_head].time_us = now_us;
     enc->edges[enc->edge_head].count = enc->count;
+    enc->last_edge_us = now_us;
     if (enc->edge_count < ENCODER_EDGE_HISTORY) {
         enc->edge_count++;
     }
@@ -95,6 +96,7 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
     derive_velocity(enc);
     enc->last_raw = raw;
     enc->edges[0].time_us = now_us;
+    enc->last_edge_us = now_us;
     enc->edge_count = 1;
 }
 

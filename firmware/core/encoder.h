@@ -37,6 +37,7 @@ typedef struct {
     encoder_edge_t edges[ENCODER_EDGE_HISTORY]; /* ring, newest at edge_head              */
     uint8_t edge_head;
     uint8_t edge_count;
+    uint64_t last_edge_us;          /* edges[edge_head].time_us, read every tick             */
     float edge_velocity;            /* counts/s over the recent edges                       */
     float velocity_mm_s;
     /* Derived when the configuration or edge_velocity changes, so a tick without an edge
@@ -107,7 +108,7 @@ static inline int32_t encoder_last_delta(const encoder_t *enc)
 /* Time of the latest count change (or of init if none). */
 static inline uint64_t encoder_last_edge_us(const encoder_t *enc)
 {
-    return enc->edges[enc->edge_head].time_us;
+    return enc->last_edge_us;
 }
 
 #endif /* TDCR_CORE_ENCODER_H */
