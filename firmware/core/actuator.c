@@ -16,6 +16,13 @@ static void derive(actuator_t *act)
     act->stroke_fault_max_mm = cfg->max_mm + cfg->limit_margin_mm;
     act->direction_window_us = cfg->direction_us / 2u;
     act->direction_still_us = 2ull * cfg->direction_us;
+    act->pid_scaled.dt_s = NAN;   /* scaled at the next step, for its dt */
+}
+
+static void scale(actuator_t *act, float dt_s)
+{
+    pid_scale(&act->pid_scaled, &act->config.pid, dt_s);
+    act->max_step_mm = act->config.speed_max_mm_s * dt_s;
 }
 
 void actuator_init(actuator_t *act, const actuator_config_t *config, uint16_t raw,
@@ -162,7 +169,10 @@ static inline __attribute__((always_inline)) float control(actuator_t *act, floa
         goal = act->reference_mm;   /* never chase a non-finite target: hold */
         target_velocity_mm_s = 0.0f;
     }
-    float max_step = cfg->speed_max_mm_s * dt_s;
+    if (!(dt_s == act->pid_scaled.dt_s)) {
+        scale(act, dt_s);
+    }
+    float max_step = act->max_step_mm;
     float gap = goal - act->reference_mm;
     float step = clampf(gap, -max_step, max_step);
     act->reference_mm += step;
@@ -178,8 +188,8 @@ static inline __attribute__((always_inline)) float control(actuator_t *act, floa
     }
 
     float position = encoder_position_mm(&act->encoder);
-    float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm, velocity, position,
-                            encoder_velocity_mm_s(&act->encoder), dt_s);
+    float duty = pid_update_scaled(&act->pid, &cfg->pid, &act->pid_scaled, act->reference_mm,
+                                   velocity, position, encoder_velocity_mm_s(&act->encoder));
     const bool driving = driving_hard(act, duty);
     if (update_stall(act, driving, now_us)) {
         act->faults |= FAULT_ENCODER_STALL;

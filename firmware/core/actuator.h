@@ -64,6 +64,10 @@ typedef struct {
     float stroke_fault_max_mm;  /* max_mm + limit_margin_mm                                 */
     uint32_t direction_window_us; /* direction_us / 2: the wrong-way check's window         */
     uint64_t direction_still_us;  /* 2 * direction_us: the not-at-all check's time          */
+    /* From config and the step's dt, derived again when either changes (dt is the measured
+     * period: steady in the sim, within a few us on a board). pid.dt_s is NaN until then. */
+    pid_scaled_t pid_scaled;
+    float max_step_mm;          /* speed_max_mm_s * dt: the reference's step limit          */
 } actuator_t;
 
 /* Start at the current raw encoder count (position 0, unhomed), reference there, output 0. */

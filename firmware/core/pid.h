@@ -24,37 +24,39 @@ typedef struct {
     float integral;         /* integral term in duty units (already multiplied by ki)       */
     float derivative;       /* the measured velocity, low-pass filtered, mm/s                */
     float last_output;
-    /* The derivative filter's coefficient dt / (dt + rc) for the dt and cutoff it was derived
-     * for: recomputed only when either changes (its division is 14 cycles on the M4F). */
-    float alpha;
-    float alpha_dt_s;
-    float alpha_cutoff_hz;
 } pid_state_t;
+
+/* What a step of dt_s needs from the configuration, scaled by dt once (pid_scale) rather than
+ * every step: a caller with a steady dt keeps it (the filter's division is 14 cycles on the
+ * M4F) and derives it again when dt or the configuration changes. */
+typedef struct {
+    float dt_s;
+    float alpha;            /* the derivative filter's dt / (dt + rc), rc = 1 / (2 pi cutoff) */
+    float ki_dt;            /* ki * dt                                                       */
+    float slew_step;        /* slew_per_s * dt                                               */
+} pid_scaled_t;
 
 /* Clear integrator, derivative and slew history; call on arming and whenever control resumes. */
 void pid_reset(pid_state_t *pid);
 
-/* The derivative filter's coefficient for dt_s and cfg->d_cutoff_hz (pid_update's rare path). */
-void pid_derive_filter(pid_state_t *pid, const pid_config_t *cfg, float dt_s);
+void pid_scale(pid_scaled_t *k, const pid_config_t *cfg, float dt_s);
 
 static inline float pid_clampf(float x, float lo, float hi)
 {
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
-/* One control step of dt_s seconds (the measured time since the previous step) with the
- * reference velocity for feed-forward and the encoder's measured velocity for D; returns the
- * duty to apply. A non-finite input or dt <= 0 returns 0 and resets the state (the caller's
- * fault handling decides what happens next). Inline: the tick runs it for every actuator every
- * period, and a call costs a fifth of it. */
-static inline float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
-                               float setpoint_velocity_mm_s, float measurement_mm,
-                               float measurement_velocity_mm_s, float dt_s)
+/* pid_update with the step's dt-scaled coefficients k (pid_scale(k, cfg, dt) for this cfg).
+ * Inline: the tick runs it for every actuator every period, and a call costs a fifth of it. */
+static inline float pid_update_scaled(pid_state_t *pid, const pid_config_t *cfg,
+                                      const pid_scaled_t *k, float setpoint_mm,
+                                      float setpoint_velocity_mm_s, float measurement_mm,
+                                      float measurement_velocity_mm_s)
 {
     /* One test for every input: a NaN or an infinity anywhere makes the sum non-finite (and
      * finite values so large that their sum overflows are nonsense too). */
     float inputs = setpoint_mm + setpoint_velocity_mm_s + measurement_mm + measurement_velocity_mm_s;
-    if (!isfinite(inputs) || !(dt_s > 0.0f)) {
+    if (!isfinite(inputs) || !(k->dt_s > 0.0f)) {
         pid_reset(pid);
         return 0.0f;
     }
@@ -64,10 +66,7 @@ static inline float pid_update(pid_state_t *pid, const pid_config_t *cfg, float 
     /* D on the measurement's velocity, as the encoder times it from its edges: differencing
      * 1 kHz positions of a 20 counts/mm encoder gives 0 or 50 mm/s spikes at creeping speeds.
      * Damping the measurement, not the error, gives no kick on a setpoint step. */
-    if (dt_s != pid->alpha_dt_s || cfg->d_cutoff_hz != pid->alpha_cutoff_hz) {
-        pid_derive_filter(pid, cfg, dt_s);
-    }
-    pid->derivative += pid->alpha * (measurement_velocity_mm_s - pid->derivative);
+    pid->derivative += k->alpha * (measurement_velocity_mm_s - pid->derivative);
 
     float feedforward = cfg->kff * setpoint_velocity_mm_s;
     float target;
@@ -77,7 +76,7 @@ static inline float pid_update(pid_state_t *pid, const pid_config_t *cfg, float 
         float proportional = cfg->kp * error;
         float damping = -cfg->kd * pid->derivative;
         float candidate_integral =
-            pid_clampf(pid->integral + cfg->ki * error * dt_s, -cfg->out_max, cfg->out_max);
+            pid_clampf(pid->integral + k->ki_dt * error, -cfg->out_max, cfg->out_max);
         float unsaturated = feedforward + proportional + candidate_integral + damping;
         /* Anti-windup by conditional integration: accept the new integral unless the output is
          * already saturated in the direction the integral would push it further. */
@@ -95,10 +94,24 @@ static inline float pid_update(pid_state_t *pid, const pid_config_t *cfg, float 
         target = pid_clampf(target, -cfg->out_max, cfg->out_max);
     }
 
-    float max_step = cfg->slew_per_s * dt_s;
+    float max_step = k->slew_step;
     float output = pid_clampf(target, pid->last_output - max_step, pid->last_output + max_step);
     pid->last_output = output;
     return output;
+}
+
+/* One control step of dt_s seconds (the measured time since the previous step) with the
+ * reference velocity for feed-forward and the encoder's measured velocity for D; returns the
+ * duty to apply. A non-finite input or dt <= 0 returns 0 and resets the state (the caller's
+ * fault handling decides what happens next). */
+static inline float pid_update(pid_state_t *pid, const pid_config_t *cfg, float setpoint_mm,
+                               float setpoint_velocity_mm_s, float measurement_mm,
+                               float measurement_velocity_mm_s, float dt_s)
+{
+    pid_scaled_t k;
+    pid_scale(&k, cfg, dt_s);
+    return pid_update_scaled(pid, cfg, &k, setpoint_mm, setpoint_velocity_mm_s, measurement_mm,
+                             measurement_velocity_mm_s);
 }
 
 #endif /* TDCR_CORE_PID_H */
