@@ -147,7 +147,10 @@ void control_tick(control_t *c, uint32_t since_due_us)
     }
 
     /* Sampled before the controller runs, so the tick that sees the button computes 0. */
-    controller_estop_input(ctrl, hal_estop_input(), now);
+    const bool estop_input = hal_estop_input();
+    if (estop_input || ctrl->estop_input) {   /* released and not pressed: nothing changes */
+        controller_estop_input(ctrl, estop_input, now);
+    }
     uint16_t raw[MAX_ACTUATORS] = {0};
     const uint8_t actuators = ctrl->settings.actuator_count;
     for (uint8_t i = 0; i < actuators; i++) {

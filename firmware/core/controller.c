@@ -117,11 +117,6 @@ fault_mask_t controller_fault_flags(const controller_t *c)
     return flags;
 }
 
-bool controller_outputs_active(const controller_t *c)
-{
-    return c->state == CTRL_ARMED || c->state == CTRL_HOMING;
-}
-
 void controller_raise(controller_t *c, fault_mask_t faults, const char *why)
 {
     faults &= ~(fault_mask_t)FAULT_CONDITIONS;

@@ -136,6 +136,9 @@ controller_result_t controller_setpoint(controller_t *c, int segment, uint32_t s
 fault_mask_t controller_fault_flags(const controller_t *c);
 
 /* Whether outputs may be non-zero in the current state. */
-bool controller_outputs_active(const controller_t *c);
+static inline bool controller_outputs_active(const controller_t *c)
+{
+    return c->state == CTRL_ARMED || c->state == CTRL_HOMING;
+}
 
 #endif /* TDCR_CORE_CONTROLLER_H */

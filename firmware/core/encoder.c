@@ -15,26 +15,34 @@ static void record_edge(encoder_t *enc, uint64_t now_us)
 }
 
 /* Counts/s over the edges within the window, or over the last edge interval when edges are
- * sparser than the window (the only information there is at very low speed). An interval
- * beyond 2^32 us (71 minutes for one count) reads as standing still: times are converted as
- * 32-bit (one VCVT on the M4, where a 64-bit conversion is a library call). */
+ * sparser than the window (the only information there is at very low speed): from the newest
+ * edge back to the oldest one within window_us of it, the previous edge at least. Edge times
+ * only grow, so that oldest one is the first found searching from the oldest edge forward
+ * (mostly the first one looked at). An interval beyond 2^32 us (71 minutes for one count)
+ * reads as standing still: times are converted as 32-bit (one VCVT on the M4, where a 64-bit
+ * conversion is a library call). */
 static float velocity_from_edges(const encoder_t *enc)
 {
-    const encoder_edge_t *newest = &enc->edges[enc->edge_head];
-    const encoder_edge_t *oldest_used = 0;
-    for (uint8_t back = 1; back < enc->edge_count; back++) {
-        const encoder_edge_t *e =
-            &enc->edges[(enc->edge_head + ENCODER_EDGE_HISTORY - back) % ENCODER_EDGE_HISTORY];
-        if (oldest_used != 0 && newest->time_us - e->time_us > enc->config.window_us) {
-            break;
-        }
-        oldest_used = e;
-    }
-    if (oldest_used == 0 || newest->time_us == oldest_used->time_us ||
-        newest->time_us - oldest_used->time_us > UINT32_MAX) {
+    if (enc->edge_count < 2) {
         return 0.0f;
     }
-    float dt_s = (float)(uint32_t)(newest->time_us - oldest_used->time_us) * 1e-6f;
+    const encoder_edge_t *newest = &enc->edges[enc->edge_head];
+    const encoder_edge_t *oldest_used = 0;
+    for (uint8_t back = (uint8_t)(enc->edge_count - 1u); back > 1 && oldest_used == 0; back--) {
+        const encoder_edge_t *e =
+            &enc->edges[(enc->edge_head + ENCODER_EDGE_HISTORY - back) % ENCODER_EDGE_HISTORY];
+        if (newest->time_us - e->time_us <= enc->config.window_us) {
+            oldest_used = e;
+        }
+    }
+    if (oldest_used == 0) {
+        oldest_used = &enc->edges[(enc->edge_head + ENCODER_EDGE_HISTORY - 1u) % ENCODER_EDGE_HISTORY];
+    }
+    uint64_t span_us = newest->time_us - oldest_used->time_us;
+    if (span_us == 0 || span_us > UINT32_MAX) {
+        return 0.0f;
+    }
+    float dt_s = (float)(uint32_t)span_us * 1e-6f;
     return (float)(newest->count - oldest_used->count) / dt_s;
 }
 
