@@ -12,6 +12,7 @@ static void derive(actuator_t *act)
 {
     const actuator_config_t *cfg = &act->config;
     act->jump_counts = cfg->jump_mm * cfg->encoder.counts_per_mm;
+    act->jump_at_rest = 0.0f > act->jump_counts;
     act->stroke_fault_min_mm = cfg->min_mm - cfg->limit_margin_mm;
     act->stroke_fault_max_mm = cfg->max_mm + cfg->limit_margin_mm;
     act->direction_window_us = cfg->direction_us / 2u;
@@ -46,8 +47,9 @@ void actuator_configure(actuator_t *act, const actuator_config_t *config)
 static inline __attribute__((always_inline)) void sense(actuator_t *act, uint16_t raw, uint64_t now_us)
 {
     encoder_update(&act->encoder, raw, now_us);
-    /* |delta| / counts_per_mm > jump_mm, in counts */
-    if (fabsf((float)encoder_last_delta(&act->encoder)) > act->jump_counts) {
+    /* |delta| / counts_per_mm > jump_mm, in counts (for no count, known from the parameters) */
+    int32_t delta = encoder_last_delta(&act->encoder);
+    if (delta != 0 ? fabsf((float)delta) > act->jump_counts : act->jump_at_rest) {
         act->faults |= FAULT_ENCODER_JUMP;
     }
 }

@@ -60,6 +60,7 @@ typedef struct {
     /* From config, by actuator_init and actuator_configure (the only writers of config), so
      * the tick compares instead of converting and dividing every time. */
     float jump_counts;          /* jump_mm in encoder counts                                */
+    bool jump_at_rest;          /* 0 > jump_counts: what the jump test gives for no count   */
     float stroke_fault_min_mm;  /* min_mm - limit_margin_mm                                 */
     float stroke_fault_max_mm;  /* max_mm + limit_margin_mm                                 */
     uint32_t direction_window_us; /* direction_us / 2: the wrong-way check's window         */

@@ -3,6 +3,12 @@
 
 #include <math.h>
 
+/* After count, zero_count or mm_per_count changed. */
+static void derive_position(encoder_t *enc)
+{
+    enc->position_mm = (float)(enc->count - enc->zero_count) * enc->mm_per_count;
+}
+
 static void record_edge(encoder_t *enc, uint64_t now_us)
 {
     enc->edge_head = (uint8_t)((enc->edge_head + 1) % ENCODER_EDGE_HISTORY);
@@ -101,6 +107,7 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
     *enc = (encoder_t){0};
     enc->config = *config;
     enc->mm_per_count = 1.0f / config->counts_per_mm;
+    derive_position(enc);
     derive_velocity(enc);
     enc->last_raw = raw;
     enc->edges[0].time_us = now_us;
@@ -111,6 +118,7 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
 void encoder_edge(encoder_t *enc, int32_t delta, uint64_t now_us)
 {
     enc->count += delta;
+    derive_position(enc);
     record_edge(enc, now_us);
     enc->edge_velocity = velocity_from_edges(enc);
     derive_velocity(enc);
@@ -120,4 +128,5 @@ void encoder_set_position_mm(encoder_t *enc, float position_mm)
 {
     float counts = position_mm * enc->config.counts_per_mm;
     enc->zero_count = enc->count - (int32_t)(counts >= 0.0f ? counts + 0.5f : counts - 0.5f);
+    derive_position(enc);
 }

@@ -43,6 +43,7 @@ typedef struct {
     /* Derived when the configuration or edge_velocity changes, so a tick without an edge
      * mostly copies a value (a division is 14 cycles on the M4's FPU): */
     float mm_per_count;             /* 1 / counts_per_mm                                    */
+    float position_mm;              /* (count - zero_count) * mm_per_count                  */
     float edge_velocity_mm_s;       /* edge_velocity * mm_per_count                         */
     uint32_t unbounded_us;          /* while the latest edge is younger than this, neither
                                        standstill_us nor the one-count bound applies         */
@@ -87,7 +88,7 @@ static inline void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
 /* Position in mm relative to the zero set by encoder_set_position_mm. */
 static inline float encoder_position_mm(const encoder_t *enc)
 {
-    return (float)(enc->count - enc->zero_count) * enc->mm_per_count;
+    return enc->position_mm;
 }
 
 /* Declare the current position to be position_mm (homing). */
