@@ -52,15 +52,17 @@ static float velocity_from_edges(const encoder_t *enc)
     return (float)(newest->count - oldest_used->count) / dt_s;
 }
 
-/* After edge_velocity or the configuration changed. unbounded_us is a little short of one
- * count at edge_velocity (0.1 %, far beyond float rounding), so below it the bound surely
- * does not clamp and the velocity is edge_velocity as it is. */
+/* After edge_velocity, the latest edge or the configuration changed. The unbounded time is a
+ * little short of one count at edge_velocity (0.1 %, far beyond float rounding), so within it
+ * the bound surely does not clamp and the velocity is edge_velocity as it is. */
 static void derive_velocity(encoder_t *enc)
 {
     enc->edge_velocity_mm_s = enc->edge_velocity * enc->mm_per_count;
     float unbounded_us = 0.999e6f / fabsf(enc->edge_velocity);   /* inf at 0 */
-    enc->unbounded_us = unbounded_us < (float)enc->config.standstill_us ? (uint32_t)unbounded_us
-                                                                       : enc->config.standstill_us;
+    enc->unbounded_until_us =
+        enc->last_edge_us + (unbounded_us < (float)enc->config.standstill_us
+                                 ? (uint32_t)unbounded_us
+                                 : enc->config.standstill_us);
 }
 
 void encoder_bound_velocity(encoder_t *enc, uint64_t since_edge_us)
@@ -107,12 +109,12 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
     *enc = (encoder_t){0};
     enc->config = *config;
     enc->mm_per_count = 1.0f / config->counts_per_mm;
-    derive_position(enc);
-    derive_velocity(enc);
     enc->last_raw = raw;
     enc->edges[0].time_us = now_us;
     enc->last_edge_us = now_us;
     enc->edge_count = 1;
+    derive_position(enc);
+    derive_velocity(enc);
 }
 
 void encoder_edge(encoder_t *enc, int32_t delta, uint64_t now_us)

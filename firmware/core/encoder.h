@@ -45,8 +45,9 @@ typedef struct {
     float mm_per_count;             /* 1 / counts_per_mm                                    */
     float position_mm;              /* (count - zero_count) * mm_per_count                  */
     float edge_velocity_mm_s;       /* edge_velocity * mm_per_count                         */
-    uint32_t unbounded_us;          /* while the latest edge is younger than this, neither
-                                       standstill_us nor the one-count bound applies         */
+    uint64_t unbounded_until_us;    /* until then (the latest edge's time plus a little less
+                                       than one count at edge_velocity, or standstill_us if
+                                       that is sooner) no bound applies to edge_velocity      */
 } encoder_t;
 
 /* Start from the current raw counter reading: position 0 mm, velocity 0. */
@@ -56,7 +57,7 @@ void encoder_init(encoder_t *enc, const encoder_config_t *config, uint16_t raw, 
 void encoder_configure(encoder_t *enc, const encoder_config_t *config);
 
 /* encoder_update's rare paths: the count moved by delta (!= 0) at now_us; the latest edge
- * is since_edge_us old, beyond unbounded_us. */
+ * is since_edge_us old, at or beyond unbounded_until_us. */
 void encoder_edge(encoder_t *enc, int32_t delta, uint64_t now_us);
 void encoder_bound_velocity(encoder_t *enc, uint64_t since_edge_us);
 
@@ -77,11 +78,10 @@ static inline void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
     if (delta != 0) {
         encoder_edge(enc, delta, now_us);
     }
-    uint64_t since_edge = now_us - encoder_last_edge_us(enc);
-    if (since_edge < enc->unbounded_us) {
+    if (now_us < enc->unbounded_until_us) {
         enc->velocity_mm_s = enc->edge_velocity_mm_s;
     } else {
-        encoder_bound_velocity(enc, since_edge);
+        encoder_bound_velocity(enc, now_us - encoder_last_edge_us(enc));
     }
 }
 
