@@ -70,14 +70,12 @@ static inline void encoder_update(encoder_t *enc, uint16_t raw, uint64_t now_us)
     /* Modular 16-bit difference: correct across wrap as long as the counter moves less than
      * 32767 counts between two updates (at 1 kHz that is 32 m/s). */
     int32_t delta = (int16_t)(uint16_t)(raw - enc->last_raw);
-    enc->last_raw = raw;
-    if (enc->config.reversed) {
-        delta = -delta;
-    }
-    enc->last_delta = delta;
     if (delta != 0) {
+        enc->last_raw = raw;
+        delta = enc->config.reversed ? -delta : delta;
         encoder_edge(enc, delta, now_us);
     }
+    enc->last_delta = delta;
     if (now_us < enc->unbounded_until_us) {
         enc->velocity_mm_s = enc->edge_velocity_mm_s;
     } else {
