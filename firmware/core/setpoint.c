@@ -141,7 +141,7 @@ void setpoint_queue_sample(setpoint_queue_t *q, uint64_t now_us, float position_
     const float fraction = us_to_float(now_us - q->anchor.time_us) * q->piece_per_us;
     float unused[SETPOINT_VALUES];   /* one loop whether or not velocities are wanted */
     float *velocity = velocity_mm_s != NULL ? velocity_mm_s : unused;
-    for (uint8_t i = 0; i < SETPOINT_VALUES && i < q->actuator_count; i++) {
+    for (uint8_t i = 0; i < q->actuator_count; i++) {   /* <= SETPOINT_VALUES (reset) */
         position_mm[i] = q->anchor.position_mm[i] + fraction * q->piece_delta_mm[i];
         velocity[i] = q->piece_velocity_mm_s[i] + fraction * q->piece_dvelocity_mm_s[i];
     }
