@@ -8,11 +8,30 @@ static float clampf(float x, float lo, float hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
+static void derive(actuator_t *act)
+{
+    const actuator_config_t *cfg = &act->config;
+    act->jump_counts = cfg->jump_mm * cfg->encoder.counts_per_mm;
+    act->jump_at_rest = 0.0f > act->jump_counts;
+    act->stroke_fault_min_mm = cfg->min_mm - cfg->limit_margin_mm;
+    act->stroke_fault_max_mm = cfg->max_mm + cfg->limit_margin_mm;
+    act->direction_window_us = cfg->direction_us / 2u;
+    act->direction_still_us = 2ull * cfg->direction_us;
+    act->pid_scaled.dt_s = NAN;   /* scaled at the next step, for its dt */
+}
+
+static void scale(actuator_t *act, float dt_s)
+{
+    pid_scale(&act->pid_scaled, &act->config.pid, dt_s);
+    act->max_step_mm = act->config.speed_max_mm_s * dt_s;
+}
+
 void actuator_init(actuator_t *act, const actuator_config_t *config, uint16_t raw,
                    uint64_t now_us)
 {
     *act = (actuator_t){0};
     act->config = *config;
+    derive(act);
     encoder_init(&act->encoder, &config->encoder, raw, now_us);
     pid_reset(&act->pid);
 }
@@ -20,24 +39,47 @@ void actuator_init(actuator_t *act, const actuator_config_t *config, uint16_t ra
 void actuator_configure(actuator_t *act, const actuator_config_t *config)
 {
     act->config = *config;
+    derive(act);
     encoder_configure(&act->encoder, &config->encoder);
 }
 
-void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us)
+/* Inlined into the loop over the actuators, the one caller (see actuator_sense_all). */
+static inline __attribute__((always_inline)) void sense(actuator_t *act, uint16_t raw, uint64_t now_us)
 {
     encoder_update(&act->encoder, raw, now_us);
-    float moved_mm = fabsf((float)encoder_last_delta(&act->encoder)) /
-                     act->config.encoder.counts_per_mm;
-    if (moved_mm > act->config.jump_mm) {
+    /* |delta| / counts_per_mm > jump_mm, in counts (for no count, known from the parameters) */
+    int32_t delta = encoder_last_delta(&act->encoder);
+    if (delta != 0 ? fabsf((float)delta) > act->jump_counts : act->jump_at_rest) {
         act->faults |= FAULT_ENCODER_JUMP;
     }
 }
 
+void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us)
+{
+    (void)actuator_sense_all(act, 1, &raw, now_us);
+}
+
+fault_mask_t actuator_sense_all(actuator_t act[], uint8_t count, const uint16_t raw[],
+                                uint64_t now_us)
+{
+    fault_mask_t seen = 0;
+    for (uint8_t i = 0; i < count; i++) {
+        sense(&act[i], raw[i], now_us);
+        seen |= act[i].faults;
+    }
+    return seen;
+}
+
 /* Stall: driving hard enough to move, yet no edge since driving started or since the last
  * edge, whichever is later, for stall_us. */
-static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
+/* |duty| at or above stall_duty: what the stall check and the hard drive both watch. */
+static inline bool driving_hard(const actuator_t *act, float duty)
 {
-    bool driving = fabsf(duty) >= act->config.stall_duty;
+    return fabsf(duty) >= act->config.stall_duty;
+}
+
+static bool update_stall(actuator_t *act, bool driving, uint64_t now_us)
+{
     if (driving && !act->driving) {
         act->driving_since_us = now_us;
     }
@@ -55,10 +97,8 @@ static bool update_stall(actuator_t *act, float duty, uint64_t now_us)
 #define DIRECTION_JITTER_COUNTS 1
 
 /* A drive: a run of ticks at |duty| >= threshold with one sign. Returns true when it began. */
-static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_t count,
-                        uint32_t now_us)
+static bool track_drive(actuator_drive_t *d, int8_t direction, int32_t count, uint32_t now_us)
 {
-    int8_t direction = duty >= threshold ? 1 : (duty <= -threshold ? -1 : 0);
     if (direction == d->direction) {
         return false;
     }
@@ -79,17 +119,18 @@ static bool track_drive(actuator_drive_t *d, float duty, float threshold, int32_
  *   began. Unlike the stall check, counts rocking back and forth (a broken encoder channel) do
  *   not pass for motion.
  */
-static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
-                                  bool still_allowed)
+static inline bool direction_implausible(actuator_t *act, float duty, bool driving,
+                                         uint64_t now_us, bool still_allowed)
 {
     const actuator_config_t *cfg = &act->config;
     int32_t count = act->encoder.count;
     uint32_t now = (uint32_t)now_us;
     bool implausible = false;
     actuator_drive_t *d = &act->drive;
-    if (!track_drive(d, duty, cfg->direction_duty, count, now) && d->direction != 0) {
-        uint32_t window_us = cfg->direction_us / 2u;
-        if ((uint32_t)(now - d->window_us) >= window_us) {
+    const float threshold = cfg->direction_duty;
+    int8_t direction = duty >= threshold ? 1 : (duty <= -threshold ? -1 : 0);
+    if (!track_drive(d, direction, count, now) && d->direction != 0) {
+        if ((uint32_t)(now - d->window_us) >= act->direction_window_us) {
             bool first = d->window_us == d->since_us;
             int32_t progress = (count - d->window_count) * d->direction;
             implausible = !first && progress < -DIRECTION_JITTER_COUNTS;
@@ -97,9 +138,12 @@ static bool direction_implausible(actuator_t *act, float duty, uint64_t now_us,
             d->window_us = now;
         }
     }
+    /* As above at stall_duty: with |duty| >= stall_duty (driving), duty >= stall_duty or
+     * duty <= -stall_duty, whatever the threshold's sign; without, neither. */
     actuator_drive_t *hard = &act->hard_drive;
-    if (!track_drive(hard, duty, cfg->stall_duty, count, now) && hard->direction != 0 &&
-        !still_allowed && (uint64_t)(uint32_t)(now - hard->since_us) >= 2ull * cfg->direction_us &&
+    int8_t hard_direction = driving ? (duty >= cfg->stall_duty ? 1 : -1) : 0;
+    if (!track_drive(hard, hard_direction, count, now) && hard->direction != 0 &&
+        !still_allowed && (uint64_t)(uint32_t)(now - hard->since_us) >= act->direction_still_us &&
         (count - hard->start_count) * hard->direction <= 0) {
         implausible = true;
     }
@@ -117,8 +161,9 @@ static bool following_too_far(actuator_t *act, float position_mm, uint64_t now_u
     return far && now_us - act->following_far_since_us >= act->config.follow_error_us;
 }
 
-float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
-                       uint64_t now_us)
+/* Inlined into the loop over the actuators, the one caller (see actuator_sense_all). */
+static inline __attribute__((always_inline)) float control(actuator_t *act, float target_mm, float target_velocity_mm_s,
+                            float dt_s, uint64_t now_us)
 {
     const actuator_config_t *cfg = &act->config;
     float goal = clampf(target_mm, cfg->min_mm, cfg->max_mm);
@@ -126,7 +171,10 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
         goal = act->reference_mm;   /* never chase a non-finite target: hold */
         target_velocity_mm_s = 0.0f;
     }
-    float max_step = cfg->speed_max_mm_s * dt_s;
+    if (!(dt_s == act->pid_scaled.dt_s)) {
+        scale(act, dt_s);
+    }
+    float max_step = act->max_step_mm;
     float gap = goal - act->reference_mm;
     float step = clampf(gap, -max_step, max_step);
     act->reference_mm += step;
@@ -142,32 +190,54 @@ float actuator_control(actuator_t *act, float target_mm, float target_velocity_m
     }
 
     float position = encoder_position_mm(&act->encoder);
-    float duty = pid_update(&act->pid, &cfg->pid, act->reference_mm, velocity, position,
-                            encoder_velocity_mm_s(&act->encoder), dt_s);
-    if (update_stall(act, duty, now_us)) {
+    float duty = pid_update_scaled(&act->pid, &cfg->pid, &act->pid_scaled, act->reference_mm,
+                                   velocity, position, encoder_velocity_mm_s(&act->encoder));
+    const bool driving = driving_hard(act, duty);
+    if (update_stall(act, driving, now_us)) {
         act->faults |= FAULT_ENCODER_STALL;
     }
-    if ((position > cfg->max_mm + cfg->limit_margin_mm && duty > 0.0f) ||
-        (position < cfg->min_mm - cfg->limit_margin_mm && duty < 0.0f)) {
+    if ((position > act->stroke_fault_max_mm && duty > 0.0f) ||
+        (position < act->stroke_fault_min_mm && duty < 0.0f)) {
         act->faults |= FAULT_STROKE_LIMIT;
     }
     if (following_too_far(act, position, now_us)) {
         act->faults |= FAULT_FOLLOWING_ERROR;
     }
-    if (direction_implausible(act, duty, now_us, false)) {
+    if (direction_implausible(act, duty, driving, now_us, false)) {
         act->faults |= FAULT_ENCODER_DIRECTION;
     }
     act->duty = duty;
     return duty;
 }
 
+float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
+                       uint64_t now_us)
+{
+    float duty;
+    (void)actuator_control_all(act, 1, &target_mm, &target_velocity_mm_s, dt_s, now_us, &duty);
+    return duty;
+}
+
+fault_mask_t actuator_control_all(actuator_t act[], uint8_t count, const float target_mm[],
+                                  const float target_velocity_mm_s[], float dt_s,
+                                  uint64_t now_us, float duty[])
+{
+    fault_mask_t seen = 0;
+    for (uint8_t i = 0; i < count; i++) {
+        duty[i] = control(&act[i], target_mm[i], target_velocity_mm_s[i], dt_s, now_us);
+        seen |= act[i].faults;
+    }
+    return seen;
+}
+
 bool actuator_home_step(actuator_t *act, uint64_t now_us)
 {
     float duty = -act->config.home_duty;
-    if (direction_implausible(act, duty, now_us, true)) {
+    const bool driving = driving_hard(act, duty);
+    if (direction_implausible(act, duty, driving, now_us, true)) {
         act->faults |= FAULT_ENCODER_DIRECTION;
     }
-    if (update_stall(act, duty, now_us)) {
+    if (update_stall(act, driving, now_us)) {
         /* The end stop is reached: this is position 0. */
         encoder_set_position_mm(&act->encoder, 0.0f);
         actuator_stop(act);

@@ -57,6 +57,18 @@ typedef struct {
     actuator_drive_t drive;     /* at direction_duty or more: must not count the wrong way  */
     actuator_drive_t hard_drive; /* at stall_duty or more: must count its way at all        */
     fault_mask_t faults;        /* faults seen by this actuator since the controller took them */
+    /* From config, by actuator_init and actuator_configure (the only writers of config), so
+     * the tick compares instead of converting and dividing every time. */
+    float jump_counts;          /* jump_mm in encoder counts                                */
+    bool jump_at_rest;          /* 0 > jump_counts: what the jump test gives for no count   */
+    float stroke_fault_min_mm;  /* min_mm - limit_margin_mm                                 */
+    float stroke_fault_max_mm;  /* max_mm + limit_margin_mm                                 */
+    uint32_t direction_window_us; /* direction_us / 2: the wrong-way check's window         */
+    uint64_t direction_still_us;  /* 2 * direction_us: the not-at-all check's time          */
+    /* From config and the step's dt, derived again when either changes (dt is the measured
+     * period: steady in the sim, within a few us on a board). pid.dt_s is NaN until then. */
+    pid_scaled_t pid_scaled;
+    float max_step_mm;          /* speed_max_mm_s * dt: the reference's step limit          */
 } actuator_t;
 
 /* Start at the current raw encoder count (position 0, unhomed), reference there, output 0. */
@@ -68,6 +80,11 @@ void actuator_configure(actuator_t *act, const actuator_config_t *config);
 
 /* Read the encoder; sets FAULT_ENCODER_JUMP if it moved implausibly far since the last read. */
 void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
+
+/* actuator_sense for act[0..count) with raw[i]; returns the faults they hold now. One call
+ * for all of the tick's actuators: a call per actuator cost the tick a tenth of its time. */
+fault_mask_t actuator_sense_all(actuator_t act[], uint8_t count, const uint16_t raw[],
+                                uint64_t now_us);
 
 /* Follow target_mm moving at target_velocity_mm_s (clamped to the soft limits, rate-limited
  * to speed_max) for dt_s seconds; returns the duty -1..1. Sets FAULT_ENCODER_STALL when
@@ -82,6 +99,11 @@ void actuator_sense(actuator_t *act, uint16_t raw, uint64_t now_us);
  * come from the encoder, reveal it. */
 float actuator_control(actuator_t *act, float target_mm, float target_velocity_mm_s, float dt_s,
                        uint64_t now_us);
+
+/* actuator_control for act[0..count), duty[i] its result; returns the faults they hold now. */
+fault_mask_t actuator_control_all(actuator_t act[], uint8_t count, const float target_mm[],
+                                  const float target_velocity_mm_s[], float dt_s,
+                                  uint64_t now_us, float duty[]);
 
 /* Drive toward the retracted end stop at home_duty; returns true once it has stalled there
  * (no edge for stall_us), at which point the position is set to 0 and the output to 0. Sets
