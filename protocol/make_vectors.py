@@ -56,7 +56,8 @@ TYPICAL = {
                                    rx_crc_errors=2, rx_parser_drops=5, rx_overruns=17, can_errors=0,
                                    events_dropped=1, tx_dropped=40, commander_system=255,
                                    commander_component=191, tick_late_max=1750, tick_late_p99=23,
-                                   ticks_missed=2),
+                                   ticks_missed=2, signing=1, rx_unsigned_refused=4,
+                                   rx_signature_refused=1),
 }
 
 

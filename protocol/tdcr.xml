@@ -275,6 +275,10 @@
       <field type="uint32_t" name="tick_late_max" units="us">Latest start of a control tick after its due time (the timer event), since boot. Above LOOP_OVR_US (default: the control period) it is a TDCR_FAULT_LOOP_OVERRUN.</field>
       <field type="uint16_t" name="tick_late_p99" units="us">99th percentile of the control ticks' start lateness over the last full second.</field>
       <field type="uint32_t" name="ticks_missed">Control periods in which no tick ran, since boot (the tick was held off for a whole period or more).</field>
+      <extensions/>
+      <field type="uint8_t" name="signing">1 when the controller has a MAVLink 2 signing key (installed with SETUP_SIGNING, docs/signing.md): it then acts only on correctly signed messages for everything that changes its state (an e-stop excepted) and signs its own; 0 without a key.</field>
+      <field type="uint32_t" name="rx_unsigned_refused">Unsigned messages addressed to this controller refused since boot because it has a signing key and they would change its state (setpoints, commands other than the e-stop, PARAM_SET, SETUP_SIGNING).</field>
+      <field type="uint32_t" name="rx_signature_refused">Signed messages addressed to this controller refused since boot: a signature not made with its key, a replayed timestamp (not above its stream's last), or a new stream more than a minute behind the newest timestamp.</field>
     </message>
   </messages>
 </mavlink>

@@ -40,6 +40,9 @@ void app_init(const app_options_t *options)
     int ctrl_index = params_get_int(P_CTRL_INDEX);
     uint8_t compid = (uint8_t)(ctrl_index == PARAM_UNASSIGNED ? 99 : 25 + ctrl_index);
     transport_init(&n->transport, (uint8_t)params_get_int(P_SYSID), compid);
+    signing_init(&n->signing);   /* after the transport: it points the channel at the key */
+    n->transport.rx.check_signed = dispatch_signature_ok;
+    n->transport.rx.check_context = n;
     telemetry_init(&n->telemetry, micros);
     commander_reset(&n->commander);
     control_write_outputs(&n->control);
@@ -51,6 +54,14 @@ void app_init(const app_options_t *options)
 void app_timer_interrupt(uint32_t since_due_us)
 {
     control_tick(&the_node.control, since_due_us);
+}
+
+static bool outputs_active_now(node_t *n)
+{
+    uint32_t token = control_lock();
+    bool active = controller_outputs_active(&n->control.controller);
+    control_unlock(token);
+    return active;
 }
 
 void app_poll(void)
@@ -68,6 +79,7 @@ void app_poll(void)
         control_tick(&n->control, (uint32_t)((now - n->boot_us) % n->control.period_us));
     }
     uint64_t now = control_now_us(&n->control);
+    signing_service(&n->signing, now, outputs_active_now(n));
     telemetry_service(n, now);
     if (n->stack_overflow_pending && transport_pending(&n->transport) == 0) {
         n->stack_overflow_pending = false;

@@ -45,6 +45,7 @@ _Static_assert((int)HAL_RESET_HW_WATCHDOG == (int)TDCR_RESET_CAUSE_HW_WATCHDOG &
 #define TEST_HANG_MAGIC 4711
 #define FOREIGN_SETPOINT_NOTICE_US 1000000   /* one STATUSTEXT a second about foreign setpoints */
 #define REBOOT_ACK_WAIT_US 100000            /* let the ACK leave before a reboot, not forever */
+#define SIGNING_NOTICE_US 1000000            /* one STATUSTEXT a second about refused frames   */
 
 /* Who sent a message: the host identity the commander rule compares. */
 typedef struct {
@@ -127,7 +128,26 @@ static uint8_t storage_command(node_t *n, float action)
         return storage_reset(n, true) ? MAV_RESULT_ACCEPTED : MAV_RESULT_FAILED;
     }
     if (action == (float)PARAM_RESET_ALL_DEFAULT) {
-        return storage_reset(n, false) ? MAV_RESULT_ACCEPTED : MAV_RESULT_FAILED;
+        if (!storage_reset(n, false)) {
+            return MAV_RESULT_FAILED;
+        }
+        /* The signing key goes too only when the wipe comes over the board's own serial port:
+         * whoever holds that cable holds the board (and could reflash it). Over a network or a
+         * bus the key stays: it is removed on purpose (SETUP_SIGNING), never as a side effect
+         * of resetting parameters (docs/signing.md). */
+        if (!n->signing.keyed) {
+            return MAV_RESULT_ACCEPTED;
+        }
+        if (!hal_link_is_local()) {
+            events_post(EVENT_NOTICE, "signing key kept: wipe it over the serial port");
+            return MAV_RESULT_ACCEPTED;
+        }
+        if (!signing_wipe(&n->signing)) {
+            events_post(EVENT_ERROR, "signing key not erased (flash)");
+            return MAV_RESULT_FAILED;
+        }
+        events_post(EVENT_NOTICE, "signing key erased: unsigned commands taken");
+        return MAV_RESULT_ACCEPTED;
     }
     return MAV_RESULT_UNSUPPORTED;
 }
@@ -445,11 +465,139 @@ static void handle_command(node_t *n, const mavlink_message_t *msg)
     send_ack(t, msg, command, result);
 }
 
+/* SETUP_SIGNING: install or (all-zero key) remove the signing key; disarmed only (flash). There
+ * is no reply message in MAVLink: a STATUSTEXT says what happened, and the host checks with a
+ * signed request. */
+static void handle_setup_signing(node_t *n, const mavlink_message_t *msg)
+{
+    mavlink_setup_signing_t setup;
+    mavlink_msg_setup_signing_decode(msg, &setup);
+    if (!transport_addressed_to_us(&n->transport, setup.target_system, setup.target_component)) {
+        return;
+    }
+    if (outputs_active(n)) {
+        events_post(EVENT_WARNING, "signing key not changed: disarm first");
+    } else if (!signing_setup(&n->signing, setup.secret_key, setup.initial_timestamp)) {
+        events_post(EVENT_ERROR, "signing key not saved (flash): unchanged");
+    } else if (n->signing.keyed) {
+        events_post(EVENT_NOTICE, "signing key installed: unsigned commands refused");
+    } else {
+        events_post(EVENT_NOTICE, "signing key removed: unsigned commands taken");
+    }
+    memset(&setup, 0, sizeof setup);
+    telemetry_send_events(&n->transport);
+}
+
+/* Messages that change the controller's state: refused unless correctly signed once keyed. */
+static bool changes_state(uint32_t msgid)
+{
+    return msgid == MAVLINK_MSG_ID_TDCR_CABLE_SETPOINT || msgid == MAVLINK_MSG_ID_COMMAND_LONG ||
+           msgid == MAVLINK_MSG_ID_COMMAND_INT || msgid == MAVLINK_MSG_ID_PARAM_SET ||
+           msgid == MAVLINK_MSG_ID_SETUP_SIGNING;
+}
+
+/* Stopping is always allowed: an e-stop is obeyed signed or not (docs/signing.md). */
+static bool is_estop(const mavlink_message_t *msg)
+{
+    if (msg->msgid == MAVLINK_MSG_ID_COMMAND_LONG) {
+        return mavlink_msg_command_long_get_command(msg) == MAV_CMD_TDCR_ESTOP;
+    }
+    if (msg->msgid == MAVLINK_MSG_ID_COMMAND_INT) {
+        return mavlink_msg_command_int_get_command(msg) == MAV_CMD_TDCR_ESTOP;
+    }
+    return false;
+}
+
+/* A factory wipe (MAV_CMD_PREFLIGHT_STORAGE, PARAM_RESET_ALL_DEFAULT) over the board's own serial
+ * port is taken unsigned: the way back for a lab that lost its key (docs/signing.md). */
+static bool is_local_wipe(const mavlink_message_t *msg)
+{
+    return msg->msgid == MAVLINK_MSG_ID_COMMAND_LONG && hal_link_is_local() &&
+           mavlink_msg_command_long_get_command(msg) == MAV_CMD_PREFLIGHT_STORAGE &&
+           mavlink_msg_command_long_get_param1(msg) == (float)PARAM_RESET_ALL_DEFAULT;
+}
+
+/* Whether the frame's target fields (if it has any) name us: only those are ours to count. */
+static bool frame_for_us(const transport_t *t, const mavlink_message_t *msg)
+{
+    const mavlink_msg_entry_t *e = mavlink_get_msg_entry(msg->msgid);
+    if (e == NULL) {
+        return false;
+    }
+    const uint8_t *payload = (const uint8_t *)_MAV_PAYLOAD(msg);
+    uint8_t system = (e->flags & MAV_MSG_ENTRY_FLAG_HAVE_TARGET_SYSTEM) ? payload[e->target_system_ofs] : 0;
+    uint8_t component =
+        (e->flags & MAV_MSG_ENTRY_FLAG_HAVE_TARGET_COMPONENT) ? payload[e->target_component_ofs] : 0;
+    return transport_addressed_to_us(t, system, component);
+}
+
+/* A frame the signing rules refuse: counted, said (once a second), and answered the way the
+ * message is always answered (a command's ACK, PARAM_SET's PARAM_VALUE with the value kept). */
+static void refuse(node_t *n, const mavlink_message_t *msg, signing_verdict_t verdict)
+{
+    transport_t *t = &n->transport;
+    if (!frame_for_us(t, msg)) {
+        return;
+    }
+    if (verdict == SIGNING_UNSIGNED) {
+        n->signing.unsigned_refused++;
+    } else {
+        n->signing.signature_refused++;
+    }
+    uint64_t now = control_now_us(&n->control);
+    if (n->signing_notice_us == 0 || now - n->signing_notice_us >= SIGNING_NOTICE_US) {
+        n->signing_notice_us = now;
+        events_post(EVENT_WARNING, "%s msg %lu from %u/%u refused", signing_verdict_text(verdict),
+                    (unsigned long)msg->msgid, (unsigned)msg->sysid, (unsigned)msg->compid);
+    }
+    if (msg->msgid == MAVLINK_MSG_ID_COMMAND_LONG || msg->msgid == MAVLINK_MSG_ID_COMMAND_INT) {
+        uint16_t command = msg->msgid == MAVLINK_MSG_ID_COMMAND_LONG
+                               ? mavlink_msg_command_long_get_command(msg)
+                               : mavlink_msg_command_int_get_command(msg);
+        telemetry_send_events(t);
+        send_ack(t, msg, command, MAV_RESULT_DENIED);
+    } else if (msg->msgid == MAVLINK_MSG_ID_PARAM_SET) {
+        char name[PARAM_NAME_LEN + 1] = {0};
+        mavlink_msg_param_set_get_param_id(msg, name);
+        int id = params_find(name);
+        telemetry_send_events(t);
+        if (id >= 0) {
+            telemetry_send_param_value(t, id);
+        }
+    }
+}
+
+bool dispatch_signature_ok(void *context, const mavlink_message_t *msg)
+{
+    node_t *n = context;
+    n->signing.frame_verified = signing_signature_matches(&n->signing, msg);
+    /* An e-stop signed with another key (or sent to a board without one) is still an e-stop. */
+    return n->signing.frame_verified || is_estop(msg);
+}
+
 void dispatch_frame(void *context, const mavlink_message_t *msg)
 {
     node_t *n = context;
     transport_t *t = &n->transport;
+    bool verified = n->signing.frame_verified;   /* this frame's: the receiver checked it last */
+    n->signing.frame_verified = false;
+    signing_verdict_t verdict = signing_check(&n->signing, msg, verified);
+    if (verdict != SIGNING_NOT_REQUIRED && verdict != SIGNING_VALID && !is_estop(msg) &&
+        !is_local_wipe(msg) && (verdict != SIGNING_UNSIGNED || changes_state(msg->msgid))) {
+        /* Reads (parameters, TIMESYNC, heartbeats) may come unsigned; a frame that is signed
+         * must verify, whatever it is. */
+        refuse(n, msg, verdict);
+        return;
+    }
+    if (verdict == SIGNING_VALID && changes_state(msg->msgid) && !outputs_active(n)) {
+        /* Its timestamp reaches flash before it takes effect: never replayable after a power
+         * cycle. (While the outputs are on, flash waits: signing_service saves at the disarm.) */
+        signing_persist(&n->signing);
+    }
     switch (msg->msgid) {
+    case MAVLINK_MSG_ID_SETUP_SIGNING:
+        handle_setup_signing(n, msg);
+        break;
     case MAVLINK_MSG_ID_TDCR_CABLE_SETPOINT:
         handle_setpoint(n, msg);
         break;

@@ -8,6 +8,7 @@
 
 #include "core/commander.h"
 #include "core/control.h"
+#include "core/signing.h"
 #include "core/storage.h"
 #include "core/telemetry.h"
 #include "core/transport.h"
@@ -19,6 +20,8 @@ typedef struct node {
     transport_t transport;
     telemetry_t telemetry;
     commander_t commander;           /* the host that drives this controller, if any            */
+    signing_t signing;               /* the key, stream timestamps, refused-frame counters      */
+    uint64_t signing_notice_us;      /* last STATUSTEXT about a frame the signing rules refused */
     uint64_t foreign_setpoint_notice_us; /* last STATUSTEXT about another host's setpoints      */
     hal_reset_cause_t reset_cause;
     bool tick_from_interrupt;        /* the port runs control_tick from its timer interrupt      */

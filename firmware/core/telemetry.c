@@ -175,7 +175,9 @@ static void send_controller_status(node_t *n, bool essential)
         accepted, rejected, dropped, (uint16_t)n->control.period_us, h.duration_avg_us, state,
         (uint8_t)n->reset_cause, t->rx.crc_errors, t->rx.frames_bad - t->rx.crc_errors,
         lost.rx_overruns + t->rx.overruns, lost.can_errors, events_dropped(), t->frames_dropped_tx,
-        commander_system, commander_component, h.late_max_us, h.late_p99_us, h.missed);
+        commander_system, commander_component, h.late_max_us, h.late_p99_us, h.missed,
+        n->signing.keyed ? 1u : 0u, n->signing.unsigned_refused,
+        n->signing.signature_refused + t->rx.signature_rejects);
     transport_send(t, &msg, essential ? TRANSPORT_REPLY : TRANSPORT_TELEMETRY);
 }
 

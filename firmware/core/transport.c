@@ -5,13 +5,21 @@
 
 #include "hal/hal.h"
 
+mavlink_status_t *mavlink_get_channel_status(uint8_t chan)
+{
+    static mavlink_status_t status[MAVLINK_COMM_NUM_BUFFERS];
+    return &status[chan < MAVLINK_COMM_NUM_BUFFERS ? chan : 0];
+}
+
 void transport_init(transport_t *t, uint8_t sysid, uint8_t compid)
 {
     memset(t, 0, sizeof *t);
     t->sysid = sysid;
     t->compid = compid;
     tdcr_rx_init(&t->rx);
-    mavlink_get_channel_status(MAVLINK_COMM_0)->flags &= (uint8_t)~MAVLINK_STATUS_FLAG_OUT_MAVLINK1;
+    mavlink_status_t *status = mavlink_get_channel_status(MAVLINK_COMM_0);
+    status->flags &= (uint8_t)~MAVLINK_STATUS_FLAG_OUT_MAVLINK1;
+    status->signing = NULL;   /* until core/signing.c has a key */
 }
 
 void transport_receive(transport_t *t, const uint8_t *bytes, uint32_t len,

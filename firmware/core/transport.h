@@ -8,6 +8,15 @@
 
 /* One serial link, channel 0; only the transport's own buffers, so the fuzzer can reset it. */
 #define MAVLINK_COMM_NUM_BUFFERS 1
+/* Signing: mavgen's code signs our frames (mavlink_finalize_message_buffer, with the one
+ * channel status below) using our SHA-256; incoming signatures are checked by core/signing.c,
+ * which also evicts streams and keeps a floor across reboots (mavgen's check does neither). */
+#define MAVLINK_NO_SIGNATURE_CHECK
+#define MAVLINK_GET_CHANNEL_STATUS
+#include "core/sha256.h"
+#include "mavlink_types.h"
+/* One channel status for every file (mavgen's default is a static copy per translation unit). */
+mavlink_status_t *mavlink_get_channel_status(uint8_t chan);
 #include "tdcr/mavlink.h"
 /* The resynchronizing receiver (hand-written, beside the dialect; relative to this file so every
  * build that compiles the core finds it without another include path). */

@@ -51,7 +51,12 @@ size_t hal_serial_read(uint8_t *buf, size_t max);
 /* Queue up to len bytes for sending without waiting; returns how many were accepted. */
 size_t hal_serial_write(const uint8_t *buf, size_t len);
 
-/* Number of flash pages reserved for parameter storage (the core needs at least 2). */
+/* Whether the host link is the board's own serial port (a USB/UART cable to this board), not a
+ * network or a shared bus: a factory wipe over it also clears the signing key (core/signing.h). */
+bool hal_link_is_local(void);
+
+/* Number of flash pages reserved for storage: 0-1 the parameters (the core needs at least 2),
+ * 2 the signing key (core/key_store.h; without it the board cannot be keyed). */
 uint32_t hal_flash_page_count(void);
 
 /* Size in bytes of each reserved page (all pages are the same size). */

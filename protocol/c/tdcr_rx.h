@@ -16,6 +16,13 @@
  * there means the outer one was cut short (senders never nest frames), and that frame is
  * returned. Each candidate start is checked once, when its last byte has arrived.
  *
+ * Signed frames (MAVLINK_IFLAG_SIGNED) end with a 13-byte signature block that no CRC covers: a
+ * signed frame cut short inside it would take the first bytes of the next frame as its
+ * signature. So a signed frame counts as framed only when check_signed (set by the user; NULL
+ * refuses every signed frame) says its signature is right: otherwise it is rejected like a bad
+ * CRC, and the next frame's start is found inside it. Whether the frame is fresh (replay
+ * rules) is not the receiver's question.
+ *
  * Use (include the generated "tdcr/mavlink.h" with your MAVLink configuration first):
  *     tdcr_rx_t rx; tdcr_rx_init(&rx);
  *     on every received byte c:
@@ -35,6 +42,9 @@
 /* The frame being parsed plus the one byte pushed since the last drain. */
 #define TDCR_RX_BUF_LEN (MAVLINK_MAX_PACKET_LEN + 1u)
 
+/* True when a signed frame's signature is right (the receiver frames it), false to reject it. */
+typedef bool (*tdcr_rx_signed_check_t)(void *context, const mavlink_message_t *msg);
+
 typedef struct {
     uint8_t buf[TDCR_RX_BUF_LEN]; /* buf[0] is the current frame's start byte while parsing */
     uint16_t len;                 /* bytes held */
@@ -49,12 +59,24 @@ typedef struct {
     uint32_t frames_bad;          /* frame candidates rejected (CRC, CRC_EXTRA, header, cut short) */
     uint32_t crc_errors;          /* of those, rejected for the CRC (or CRC_EXTRA, signature) */
     uint32_t overruns;            /* bytes lost because tdcr_rx_next() was not called */
+    uint32_t signature_rejects;   /* signed frames whose signature check_signed refused (not in
+                                     frames_bad) */
+    tdcr_rx_signed_check_t check_signed;
+    void *check_context;
 } tdcr_rx_t;
 
 static inline void tdcr_rx_init(tdcr_rx_t *rx)
 {
     memset(rx, 0, sizeof *rx);
     rx->status.parse_state = MAVLINK_PARSE_STATE_IDLE;
+}
+
+/* Whether a complete frame with a good CRC is taken: unsigned ones are, signed ones when their
+ * signature checks out. */
+static inline bool tdcr_rx_signature_ok_(tdcr_rx_t *rx, const mavlink_message_t *msg)
+{
+    return !(msg->incompat_flags & MAVLINK_IFLAG_SIGNED) ||
+           (rx->check_signed != NULL && rx->check_signed(rx->check_context, msg));
 }
 
 /* Queue one received byte; false (byte lost, counted) if the caller did not drain. */
@@ -104,6 +126,13 @@ static inline bool tdcr_rx_next(tdcr_rx_t *rx, mavlink_message_t *out)
         }
         const uint8_t r = mavlink_frame_char_buffer(&rx->work, &rx->status, c, NULL, NULL);
         const bool now_idle = rx->status.parse_state <= MAVLINK_PARSE_STATE_IDLE;
+        if (r == MAVLINK_FRAMING_OK && !tdcr_rx_signature_ok_(rx, &rx->work)) {
+            /* Its signature may be the next frame's first bytes: look for that start inside. */
+            rx->signature_rejects += rx->start_reused ? 0u : 1u;
+            rx->start_reused = true;   /* counted here, not again as a bad frame */
+            tdcr_rx_reject_(rx, false);
+            continue;
+        }
         if (r == MAVLINK_FRAMING_OK) {
             memcpy(out, &rx->work, sizeof *out);
             /* A frame cut by its last byte is completed by the next frame's start byte whenever
@@ -116,9 +145,8 @@ static inline bool tdcr_rx_next(tdcr_rx_t *rx, mavlink_message_t *out)
             rx->frames_ok++;
             return true;
         }
-        if (!now_idle && rx->fed == 3u && (rx->buf[2] & MAVLINK_IFLAG_SIGNED)) {
-            /* Signing is not supported: a signed frame's 13-byte signature would go unchecked,
-             * so a signed frame cut short would swallow the start of the next one. */
+        if (!now_idle && rx->fed == 3u && (rx->buf[2] & ~MAVLINK_IFLAG_SIGNED)) {
+            /* An incompatibility flag we do not know: the frame cannot be understood. */
             tdcr_rx_reject_(rx, false);
         } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE ||
                    (!idle && now_idle)) {
@@ -134,8 +162,10 @@ static inline bool tdcr_rx_next(tdcr_rx_t *rx, mavlink_message_t *out)
  * header has not arrived or buf[s] starts none. */
 static inline uint16_t tdcr_rx_frame_end_(const tdcr_rx_t *rx, uint16_t s)
 {
-    if (rx->buf[s] == MAVLINK_STX && s + 2u < rx->len && !(rx->buf[s + 2u] & MAVLINK_IFLAG_SIGNED)) {
-        return (uint16_t)(s + MAVLINK_NUM_NON_PAYLOAD_BYTES + rx->buf[s + 1u]);
+    if (rx->buf[s] == MAVLINK_STX && s + 2u < rx->len && !(rx->buf[s + 2u] & ~MAVLINK_IFLAG_SIGNED)) {
+        const uint16_t signature =
+            (rx->buf[s + 2u] & MAVLINK_IFLAG_SIGNED) ? MAVLINK_SIGNATURE_BLOCK_LEN : 0u;
+        return (uint16_t)(s + MAVLINK_NUM_NON_PAYLOAD_BYTES + rx->buf[s + 1u] + signature);
     }
     return 0u;
 }
@@ -158,7 +188,8 @@ static inline bool tdcr_rx_pause(tdcr_rx_t *rx, mavlink_message_t *out)
         memset(&st, 0, sizeof st);
         st.parse_state = MAVLINK_PARSE_STATE_IDLE;
         for (uint16_t k = s; k < end; k++) {
-            if (mavlink_frame_char_buffer(out, &st, rx->buf[k], NULL, NULL) == MAVLINK_FRAMING_OK) {
+            if (mavlink_frame_char_buffer(out, &st, rx->buf[k], NULL, NULL) == MAVLINK_FRAMING_OK &&
+                tdcr_rx_signature_ok_(rx, out)) {
                 rx->frames_bad += rx->start_reused ? 0u : 1u; /* the outer frame, cut short */
                 rx->status.parse_state = MAVLINK_PARSE_STATE_IDLE;
                 tdcr_rx_consume_(rx, (uint16_t)(k + 1u));

@@ -24,13 +24,14 @@ static struct {
     bool estop_input;
     bool driver_enabled;
     hal_link_counters_t link_counters;
+    bool link_local;
 } fake;
 
 void fake_reset(void)
 {
     memset(&fake, 0, sizeof fake);
     fake.write_limit = SIZE_MAX;
-    fake_flash_configure(2, 2048, 0xFF);
+    fake_flash_configure(3, 2048, 0xFF);
     fake.program_budget = SIZE_MAX;
     for (uint8_t i = 0; i < HAL_UNIQUE_ID_BYTES; i++) {
         fake.uid[i] = (uint8_t)(0xA0 + i);
@@ -229,3 +230,6 @@ void fake_set_link_counters(uint32_t rx_overruns, uint32_t can_errors)
 bool hal_estop_input(void) { return fake.estop_input; }
 void hal_driver_enable(bool on) { fake.driver_enabled = on; }
 void hal_link_counters(hal_link_counters_t *out) { *out = fake.link_counters; }
+
+void fake_set_link_local(bool local) { fake.link_local = local; }
+bool hal_link_is_local(void) { return fake.link_local; }

@@ -12,7 +12,8 @@
 #define FAKE_FLASH_PAGE_SIZE_MAX 4096
 #define FAKE_SERIAL_BUFFER 8192
 
-/* Everything back to power-on: time 0, outputs 0, empty serial, 2 erased 2 KiB flash pages. */
+/* Everything back to power-on: time 0, outputs 0, empty serial, 3 erased 2 KiB flash pages
+ * (2 for the parameters, 1 for the signing key), the link not local. */
 void fake_reset(void);
 
 /* Virtual clock (hal_micros returns its low 32 bits). */
@@ -51,6 +52,8 @@ uint32_t fake_reboots(void);
 void fake_set_estop_input(bool asserted);
 bool fake_driver_enabled(void);
 void fake_set_link_counters(uint32_t rx_overruns, uint32_t can_errors);
+/* What hal_link_is_local answers: the link is the board's own serial port. */
+void fake_set_link_local(bool local);
 
 /* How deep hal_lock is held now (0 between main-loop calls: every section released). */
 uint32_t fake_lock_depth(void);

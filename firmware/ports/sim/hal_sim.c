@@ -89,7 +89,8 @@ static bool flash_load(void)
     }
     size_t n = fread(board.flash, 1, sizeof board.flash, f);
     fclose(f);
-    if (n != sizeof board.flash) {
+    /* A file from before the key page (2 pages) reads as those pages and an erased key page. */
+    if (n != sizeof board.flash && n != 2u * SIM_FLASH_PAGE_SIZE) {
         fprintf(stderr, "tdcr-sim: flash file %s has %zu bytes, expected %zu; delete it to "
                 "start factory-fresh\n", board.options.flash_path, n, sizeof board.flash);
         return false;
@@ -338,6 +339,12 @@ size_t hal_serial_write(const uint8_t *buf, size_t len)
     memcpy(board.tx + board.tx_len, buf, n);
     board.tx_len += n;
     return n;
+}
+
+/* The sim speaks UDP or a simulated CAN bus: never the board's own serial port. */
+bool hal_link_is_local(void)
+{
+    return false;
 }
 
 uint32_t hal_flash_page_count(void)

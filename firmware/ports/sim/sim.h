@@ -7,7 +7,7 @@
 
 #include "ports/sim/plant.h"
 
-#define SIM_FLASH_PAGES 2
+#define SIM_FLASH_PAGES 3   /* 0-1 parameters, 2 the signing key */
 #define SIM_FLASH_PAGE_SIZE 4096
 
 typedef struct {

@@ -135,6 +135,12 @@ size_t hal_serial_write(const uint8_t *buf, size_t len)
     }
 }
 
+/* The USART is the Nucleo's ST-LINK virtual COM port (USB to this board); CAN is a shared bus. */
+bool hal_link_is_local(void)
+{
+    return state == LINK_ON_SERIAL;
+}
+
 void hal_link_counters(hal_link_counters_t *out)
 {
     out->rx_overruns = serial_rx_dropped();   /* 0 while the USART is not in use */

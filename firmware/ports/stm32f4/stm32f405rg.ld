@@ -3,8 +3,8 @@
 MEMORY
 {
     SECTOR0 (rx) : ORIGIN = 0x08000000, LENGTH = 16K
-    PARAMS (r)   : ORIGIN = 0x08004000, LENGTH = 32K     /* sectors 1-2: parameter pages */
-    FLASH (rx)   : ORIGIN = 0x0800C000, LENGTH = 976K    /* sectors 3-11 */
+    PARAMS (r)   : ORIGIN = 0x08004000, LENGTH = 48K     /* sectors 1-3: parameter and key pages */
+    FLASH (rx)   : ORIGIN = 0x08010000, LENGTH = 960K    /* sectors 4-11 */
     RAM (rwx)    : ORIGIN = 0x20000000, LENGTH = 128K
 }
 

@@ -2,9 +2,9 @@
 
 /*
  * Flash: sector 0 (16 KiB at 0x08000000) holds the vector table, which must be at the start of
- * flash, and the port's own code; sectors 1 and 2 (PARAMS) hold the parameter pages and no code,
- * so erasing them never erases the program (ports/stm32f4/flash.h); everything else goes from
- * sector 3 on. RAM: the stack comes first, so an overflow runs off the bottom of RAM into
+ * flash, and the port's own code; sectors 1 to 3 (PARAMS) hold the parameter pages and the
+ * signing key's page and no code, so erasing them never erases the program
+ * (ports/stm32f4/flash.h); everything else goes from sector 4 on. RAM: the stack comes first, so an overflow runs off the bottom of RAM into
  * unmapped space and faults instead of silently corrupting data; nothing is allocated at run
  * time (no heap section, no _sbrk: tools/check_size.py checks that).
  */
