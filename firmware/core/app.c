@@ -79,7 +79,7 @@ void app_poll(void)
         control_tick(&n->control, (uint32_t)((now - n->boot_us) % n->control.period_us));
     }
     uint64_t now = control_now_us(&n->control);
-    signing_service(&n->signing, now, outputs_active_now(n));
+    signing_service(&n->signing, outputs_active_now(n));
     telemetry_service(n, now);
     if (n->stack_overflow_pending && transport_pending(&n->transport) == 0) {
         n->stack_overflow_pending = false;

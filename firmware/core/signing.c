@@ -162,14 +162,8 @@ void signing_persist(signing_t *s)
     }
 }
 
-void signing_service(signing_t *s, uint64_t now_us, bool outputs_active)
+void signing_service(signing_t *s, bool outputs_active)
 {
-    /* Our timestamp runs with the board's clock (10 us units), from wherever it stands. */
-    uint64_t units = (now_us - s->clock_us) / 10u;
-    s->clock_us += units * 10u;
-    if (s->mav.timestamp + units <= SIGNING_TIMESTAMP_MAX) {
-        s->mav.timestamp += units;
-    }
     bool left_active = s->was_active && !outputs_active;
     s->was_active = outputs_active;
     if (!s->keyed || s->key_lost || outputs_active || s->persist_failed ||

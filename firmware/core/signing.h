@@ -17,8 +17,9 @@
  * above new_stream_floor: the timestamp saved in flash before the last power cycle, raised to the
  * last timestamp of any stream evicted from the table, so forgetting a stream (the table holds
  * SIGNING_STREAMS, the oldest goes) or rebooting never re-opens its recorded frames to replay.
- * The board has no wall clock: the newest timestamp known advances with the board's own clock
- * from the saved one, and jumps to any newer timestamp a correctly signed frame carries.
+ * The board has no wall clock: the newest timestamp known is the saved one, +1 for every frame
+ * we sign (mavgen), and any newer timestamp a correctly signed frame carries. (Not the board's
+ * clock: the sim's runs faster than real time, and hosts run on wall time.)
  */
 #ifndef SIGNING_STREAMS
 #define SIGNING_STREAMS 6
@@ -47,7 +48,6 @@ typedef struct {
     bool key_lost;              /* the key record is corrupt: nothing verifies until re-keyed   */
     key_store_status_t boot_status;
     uint64_t new_stream_floor;
-    uint64_t clock_us;          /* the board time (us since boot) our timestamp has run to      */
     uint64_t persisted;         /* newest timestamp saved to flash                              */
     bool persist_failed;        /* said once                                                    */
     bool was_active;            /* the outputs were on at the last signing_service              */
@@ -71,9 +71,9 @@ bool signing_signature_matches(const signing_t *s, const mavlink_message_t *msg)
  * stream then advances the stream. */
 signing_verdict_t signing_check(signing_t *s, const mavlink_message_t *msg, bool signature_ok);
 
-/* Main loop: advance our timestamp with the board's clock (now_us since boot); save it when it
- * moved on by SIGNING_PERSIST_STEP, or at all after the outputs went off, while they are off. */
-void signing_service(signing_t *s, uint64_t now_us, bool outputs_active);
+/* Main loop: save the newest timestamp when it moved on by SIGNING_PERSIST_STEP, or at all after
+ * the outputs went off, while they are off. */
+void signing_service(signing_t *s, bool outputs_active);
 
 /* Save the newest timestamp now (outputs off only: flash): before a signed state-changing
  * message is acted on, so that it cannot be replayed after a power cycle. */
