@@ -201,12 +201,14 @@ class Inventory:
         return found
 
 
-def survey(connections: Sequence[str], timeout: float = 2.0, settle: float | None = None) -> Inventory:
+def survey(connections: Sequence[str], timeout: float = 2.0, settle: float | None = None,
+           signing_key: bytes | None = None) -> Inventory:
     """Open every connection, ping everyone, identify each controller that answers.
 
     Waits up to `timeout` s on each connection (all at once) for a first heartbeat, then `settle`
     s (default a quarter of timeout, at most 0.3 s) for others on a shared bus. A connection where nobody answers is no error here (the listing shows it
-    empty); one that cannot be opened is.
+    empty); one that cannot be opened is. signing_key: sign everything and hear only signed frames
+    (tdcr.link.signing).
     """
     if settle is None:
         settle = min(0.3, timeout / 4)
@@ -215,7 +217,7 @@ def survey(connections: Sequence[str], timeout: float = 2.0, settle: float | Non
     try:
         listeners = []
         for connection in connections:
-            channel = Channel(connection)
+            channel = Channel(connection, signing_key=signing_key)
             channels.append(channel)
             listener = _Listener()
             channel.add_listener(listener)

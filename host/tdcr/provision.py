@@ -252,7 +252,10 @@ def provision_board(connection: str, robot: Robot, config: ControllerConfig, tim
     changed and check that it answers under its new identity. `say` gets each line of progress."""
     from tdcr import inventory  # the survey's link stack; the parameter maths above needs none of it
 
-    with inventory.survey([connection], timeout=timeout) as found:
+    from tdcr.link import signing
+
+    key = signing.key_for(robot)
+    with inventory.survey([connection], timeout=timeout, signing_key=key) as found:
         board = _board_on(found, config)
         if board.dialect_ok is False:
             raise ProvisionError(f"{board.label} speaks another dialect: it runs firmware built from another "
@@ -273,7 +276,7 @@ def provision_board(connection: str, robot: Robot, config: ControllerConfig, tim
             say(f"  a sim board takes {', '.join(report.reboot_needed)} from `tdcr sim start`: restart the sim "
                 f"for this robot file")
     if reboot:
-        with inventory.survey([connection], timeout=timeout) as found:
+        with inventory.survey([connection], timeout=timeout, signing_key=key) as found:
             mine = found.of_index(config.index)
             if len(mine) != 1 or mine[0].segment_numbers != config.segments:
                 raise ProvisionError(f"after the reboot controller {config.index} does not answer on {connection} "

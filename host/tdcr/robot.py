@@ -139,6 +139,7 @@ class Robot:
     nominal: tuple[Segment, ...] | None = None
     tendon_diameter: float | None = None  # m, the cables'; None: not given (holes >= 1 mm apart)
     plant: Plant | None = None  # the sim's hidden truth ([plant]); only `tdcr sim` reads it
+    signing_key: pathlib.Path | None = None  # the file's signing_key, resolved; None = the default path
 
     @property
     def nominal_segments(self) -> tuple[Segment, ...]:
@@ -299,6 +300,8 @@ _TOP_KEYS: dict[str, tuple[bool, str]] = {
     "tendon_diameter": (False, "the cables' diameter > 0 in m (tendon holes are then kept 2 diameters "
                                "apart, centre to centre)"),
     "plant": (False, "a table [plant]: the sim's hidden truth"),
+    "signing_key": (False, "the path of the robot's MAVLink signing key file, relative to the robot file "
+                           "(default: ~/.config/tdcr/keys/<name>.key; docs/signing.md)"),
 }
 
 _ACTUATOR_KEYS: dict[str, tuple[bool, Callable[[Any], Any]]] = {
@@ -637,6 +640,15 @@ class _Reader:
         if "calibration" in data:
             calibrated, calibration, _ = self.calibration(data["calibration"], parsed, actuator)
         plant = self.plant(data["plant"], parsed, actuator) if "plant" in data else None
+        signing_key = None
+        if "signing_key" in data:
+            value = data["signing_key"]
+            if not isinstance(value, str) or not value.strip():
+                raise self.fail("", "signing_key", _TOP_KEYS["signing_key"][1], value)
+            signing_key = pathlib.Path(value).expanduser()
+            if not signing_key.is_absolute():
+                base = pathlib.Path(self.source).parent if pathlib.Path(self.source).is_file() else pathlib.Path.cwd()
+                signing_key = (base / signing_key).absolute()
         return Robot(
             name=data.get("name", default_name),
             segments=calibrated,
@@ -647,6 +659,7 @@ class _Reader:
             nominal=parsed if calibration is not None else None,
             tendon_diameter=diameter,
             plant=plant,
+            signing_key=signing_key,
         )
 
 

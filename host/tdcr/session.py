@@ -127,8 +127,9 @@ class Session:
 
     def __init__(self, robot: Robot, connections: Sequence[str], timeout: float = 5.0,
                  sync_clocks: bool = True):
-        from tdcr.link import RobotLink
-        self._setup(robot, RobotLink.connect(list(connections), timeout=timeout, sync_clocks=sync_clocks), True)
+        from tdcr.link import RobotLink, signing
+        self._setup(robot, RobotLink.connect(list(connections), timeout=timeout, sync_clocks=sync_clocks,
+                                             signing_key=signing.key_for(robot)), True)
 
     @classmethod
     def over(cls, robot: Robot, link) -> "Session":
@@ -257,6 +258,7 @@ class Session:
                 "fault_help": health.fault_remedies(flags),
                 "loop": _loop_health(status), "losses": health.losses(status),
                 "commander": health.commander(status),
+                "signing": health.signing(status),
                 "segments": {},
             }
             for info in controller.segments:

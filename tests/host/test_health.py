@@ -35,3 +35,12 @@ def test_the_commander_is_named_and_nobody_is_none():
     other = 193 if ours != 193 else 194
     assert health.commander(status(commander_system=255, commander_component=other)) == {
         "system": 255, "component": other, "text": f"host 255/{other}"}
+
+
+def test_the_signing_state_and_its_refusals_are_said():
+    keyed = health.signing(status(signing=1, rx_unsigned_refused=4, rx_signature_refused=1))
+    assert keyed == {"keyed": True, "unsigned_refused": 4, "signature_refused": 1}
+    assert health.signing_line(keyed) == ("signing: key installed, unsigned commands refused; refused since "
+                                          "boot: 4 unsigned, 1 with a bad, replayed or too old signature")
+    assert health.signing_line(health.signing(status())).startswith("signing: no key, unsigned commands taken")
+    assert health.signing(None) is None

@@ -25,6 +25,15 @@ def sim_binary() -> pathlib.Path:
 
 
 @pytest.fixture(autouse=True)
+def own_config(tmp_path, monkeypatch) -> pathlib.Path:
+    """Each test's own config and state folders: a signing key the user keeps for a robot
+    (~/.config/tdcr/keys/<robot>.key) must not make the tests sign, nor a test's key reach the user."""
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    return tmp_path / "config"
+
+
+@pytest.fixture(autouse=True)
 def sim_dir(tmp_path, monkeypatch) -> pathlib.Path:
     """Each test's own sim state folder: never the user's (~/.local/state/tdcr/sim), never another test's."""
     folder = tmp_path / "sim"

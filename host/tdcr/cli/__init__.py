@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "tdcr.cli.scan",
     "tdcr.cli.chain",
     "tdcr.cli.param",
+    "tdcr.cli.key",
     "tdcr.cli.calibrate",
     "tdcr.cli.ui",
 ]

@@ -265,7 +265,7 @@ def run_verify(args: argparse.Namespace) -> int:
     robot = targets.load(args)
     connections = targets.connections(robot, args.connect)
     failures = 0
-    with inventory.survey(connections) as found:
+    with inventory.survey(connections, signing_key=targets.signing_key(args, robot)) as found:
         on_sim = any(c.is_sim for c in found.controllers)
         accounted = set()
         for config in robot.controller_configs():

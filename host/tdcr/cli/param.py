@@ -51,7 +51,8 @@ def register(subparsers) -> None:
 
 def _target(args: argparse.Namespace):
     robot = targets.load(args) if args.robot else None
-    found = inventory.survey(targets.connections(robot, args.connect))
+    found = inventory.survey(targets.connections(robot, args.connect),
+                             signing_key=targets.signing_key(args, robot))
     try:
         return found, targets.pick(found, args.segment, args.controller)
     except BaseException:

@@ -224,6 +224,7 @@ def run_status(args) -> int:
                   f"{loop['setpoints_rejected']} rejected, {loop['setpoints_dropped']} dropped (late or queue "
                   f"full); last reset {loop['reset_cause']}")
         print(f"  {_loss_line(entry['losses'])}")
+        print(f"  {_signing_line(entry['signing'])}")
         if entry["commander"] is not None:
             print(f"  driven by {entry['commander']['text']}")
         for line in entry["fault_help"]:
@@ -251,6 +252,11 @@ def _microseconds(value) -> str:
 def _loss_line(losses) -> str:
     from tdcr.link import health
     return health.loss_line(losses)
+
+
+def _signing_line(state) -> str:
+    from tdcr.link import health
+    return health.signing_line(state)
 
 
 def run_simple(args) -> int:

@@ -137,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
         reachable, problems = _scan_bus(bus, args.assign)
         bus_problems += problems
         connections = [c for c in connections if c != bus] + [c for c in reachable if c not in connections]
-    with inventory.survey(connections, timeout=args.timeout) as found:
+    with inventory.survey(connections, timeout=args.timeout,
+                          signing_key=targets.signing_key(args, robot)) as found:
         rows = [COLUMNS] + [_row(c) for c in found.controllers]
         widths = [max(len(row[i]) for row in rows) for i in range(len(COLUMNS))]
         for row in rows:

@@ -31,6 +31,14 @@ def load(args: argparse.Namespace) -> Robot:
     return robot_description.load_robot(robot_label(args))
 
 
+def signing_key(args: argparse.Namespace, robot: Robot | None = None) -> bytes | None:
+    """The signing key of the robot (given, else --robot, else the sim's or the default robot):
+    None when it has none (docs/signing.md)."""
+    from tdcr.link import signing
+
+    return signing.key_for(robot if robot is not None else load(args))
+
+
 sim_connection = connections_of.sim_connection
 connections = connections_of.connections
 

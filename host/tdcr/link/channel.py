@@ -98,10 +98,11 @@ class Channel:
     """
 
     def __init__(self, connection: str, source_system: int | None = None,
-                 source_component: int | None = None):
+                 source_component: int | None = None, signing_key: bytes | None = None):
         """source_system/source_component default to this process's own host identity
         (tdcr.link.host_identity: one component id per process, so controllers tell two `tdcr`
-        processes apart)."""
+        processes apart). With signing_key (tdcr.link.signing) every frame is signed and only
+        correctly signed frames are received."""
         from pymavlink import mavutil
 
         if source_system is None or source_component is None:
@@ -140,6 +141,11 @@ class Channel:
         self._conn.WIRE_PROTOCOL_VERSION = "2.0"
         self._conn.first_byte = False
         self.mav = self._conn.mav
+        self.signed = signing_key is not None
+        self._unsigned_counter = None
+        if signing_key is not None:
+            from tdcr.link import signing
+            self._unsigned_counter = signing.sign_connection(self.mav, signing_key)
         self.dialect = protocol.load_dialect()
         self._send_lock = threading.Lock()
         self._listeners: list[Listener] = []
@@ -201,10 +207,19 @@ class Channel:
             return
         self._closed.set()
         self._thread.join(timeout=1.0)
+        if self.signed:
+            from tdcr.link import signing
+            with self._send_lock:
+                signing.finish_connection(self.mav)
         try:
             self._conn.close()
         except Exception:
             pass  # closing a dead port must not hide the error that made us close it
+
+    @property
+    def unsigned_refused(self) -> int:
+        """Unsigned frames refused so far on a signed channel (a controller without the key)."""
+        return 0 if self._unsigned_counter is None else self._unsigned_counter.count
 
     @property
     def closed(self) -> bool:

@@ -31,6 +31,25 @@ def loss_line(counts: dict | None) -> str:
     return f"link losses ({verdict}): " + ", ".join(parts)
 
 
+def signing(status) -> dict | None:
+    """The controller's signing state by its status: {"keyed", "unsigned_refused",
+    "signature_refused"} (frames refused since boot), None without a status."""
+    if status is None:
+        return None
+    return {"keyed": bool(getattr(status, "signing", 0)),
+            "unsigned_refused": getattr(status, "rx_unsigned_refused", 0),
+            "signature_refused": getattr(status, "rx_signature_refused", 0)}
+
+
+def signing_line(state: dict | None) -> str:
+    if state is None:
+        return "signing: no TDCR_CONTROLLER_STATUS received"
+    head = ("signing: key installed, unsigned commands refused" if state["keyed"]
+            else "signing: no key, unsigned commands taken (`tdcr key new`, `tdcr key install`)")
+    return (f"{head}; refused since boot: {state['unsigned_refused']} unsigned, "
+            f"{state['signature_refused']} with a bad, replayed or too old signature")
+
+
 def fault_remedies(flags: int) -> list[str]:
     """One line per fault bit set: its name and the XML's description (what it means, the remedy)."""
     lines = []

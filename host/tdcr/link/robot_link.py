@@ -99,9 +99,10 @@ class RobotLink:
     # -- building ------------------------------------------------------------------------------
     @classmethod
     def connect(cls, connections: Sequence[str], timeout: float = 5.0, check_dialects: bool = True,
-                sync_clocks: bool = True) -> "RobotLink":
+                sync_clocks: bool = True, signing_key: bytes | None = None) -> "RobotLink":
         """Open every connection, discover its controllers by heartbeat, read their identity, refuse
-        a dialect mismatch and fit their clocks. Raises LinkError naming what did not answer."""
+        a dialect mismatch and fit their clocks. Raises LinkError naming what did not answer.
+        signing_key: sign everything and hear only signed frames (tdcr.link.signing)."""
         if not connections:
             raise LinkError("no connection given (--connect CONN, e.g. udpout:127.0.0.1:14560, "
                             "/dev/ttyACM0,115200 or tcp:127.0.0.1:5760) and no sim running "
@@ -111,7 +112,7 @@ class RobotLink:
         heartbeats = HeartbeatSender(channels)
         try:
             for connection in connections:
-                channel = Channel(connection)
+                channel = Channel(connection, signing_key=signing_key)
                 channels.append(channel)
                 telemetry.attach(channel)
             for channel in channels:
@@ -362,6 +363,14 @@ def _controllers_on(channel: Channel, timeout: float) -> list[Controller]:
     """Every controller answering on one channel, identified."""
     found = discover(channel, timeout=timeout, send_heartbeat=lambda: _announce(channel), settle=0.15)
     if not found:
+        if channel.unsigned_refused:
+            raise LinkError(f"no signed heartbeat on {channel.connection} within {timeout:g} s, only unsigned "
+                            f"frames: the controller has no signing key (or another robot's); install this "
+                            f"robot's with `tdcr key install`")
+        if channel.signed:
+            raise LinkError(f"no controller heartbeat on {channel.connection} within {timeout:g} s: check the "
+                            f"connection string, cable and power (or `tdcr sim status`); signing is on, so a "
+                            f"controller keyed with another key stays silent (`tdcr key show`)")
         raise LinkError(f"no controller heartbeat on {channel.connection} within {timeout:g} s: "
                         f"check the connection string, cable and power (or `tdcr sim status`)")
     # One request a second for as long as the caller waits: on a lossy bus (CAN) the request, its

@@ -67,6 +67,11 @@ class ControllerStatus:
     tick_late_max: int = 0
     tick_late_p99: int = 0
     ticks_missed: int = 0
+    # MAVLink 2 signing (docs/signing.md): the controller has a key; frames refused since boot for
+    # lacking a signature (state changes only) or for a bad, replayed or too old one.
+    signing: int = 0
+    rx_unsigned_refused: int = 0
+    rx_signature_refused: int = 0
 
 
 @dataclass(frozen=True)
@@ -156,7 +161,8 @@ class Telemetry:
                 events_dropped=msg.events_dropped, tx_dropped=msg.tx_dropped,
                 commander_system=msg.commander_system, commander_component=msg.commander_component,
                 tick_late_max=msg.tick_late_max, tick_late_p99=msg.tick_late_p99,
-                ticks_missed=msg.ticks_missed)
+                ticks_missed=msg.ticks_missed, signing=msg.signing,
+                rx_unsigned_refused=msg.rx_unsigned_refused, rx_signature_refused=msg.rx_signature_refused)
         if kind == "STATUSTEXT":
             text = msg.text
             if isinstance(text, bytes):
