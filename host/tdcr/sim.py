@@ -523,10 +523,16 @@ def record_can_nodes(node_of_uid: dict[bytes, int], state: SimState | None = Non
 
 
 def _assign_identity(controller: SimController, robot, config) -> None:
-    """Provision one sim controller from the robot file (segment index, geometry, cable mapping)."""
+    """Provision one sim controller from the robot file (segment index, geometry, cable mapping).
+    A robot with a signing key gets it installed first (as `tdcr key install` would; a board that
+    has it already keeps it): a sim board is the user's own, like a board on their desk."""
     from tdcr import inventory, provision  # the link stack; the rest of the launcher needs none of it
+    from tdcr.link import keying, signing
 
-    with inventory.survey([controller.connection], timeout=5.0) as found:
+    key = signing.key_for(robot)
+    if key is not None:
+        keying.install([controller.connection], key, timeout=5.0, say=lambda _line: None)
+    with inventory.survey([controller.connection], timeout=5.0, signing_key=key) as found:
         if len(found.controllers) != 1:
             raise SimError(f"sim controller {controller.index} on {controller.connection}: expected one "
                            f"board to answer, {len(found.controllers)} did")
