@@ -1,4 +1,4 @@
-/* libFuzzer harness: random bytes, well-framed and cut-short MAVLink messages into the
+/* libFuzzer harness: random bytes, well-framed, signed and cut-short MAVLink messages into the
  * firmware's link parser and dispatcher on the native fake board, then an e-stop that must be
  * obeyed. */
 #include <stddef.h>
@@ -10,16 +10,27 @@
 
 /*
  * Input grammar, one operation after another (tests/fuzz/seeds.py writes a corpus in it):
- *   op 0x00-0x7F  raw bytes: the next (op & 0x3F) + 1 bytes, as line noise
- *   op 0x80-0xBF  a well-framed message the link handles (id chosen by op), payload = the next
- *                 up to 64 bytes (its first byte also picks the command and the sending host)
+ *   op 0x00-0x3F  raw bytes: the next op + 1 bytes, as line noise
+ *   op 0x40-0x7F  a signed message (MAVLink 2 signing, docs/signing.md): id signed_ids[op %
+ *                 count], then a byte s, then the payload as below; s picks how it is signed:
+ *                 s & 0x40 with a wrong key, s & 0x20 the previous signed frame again (a replay),
+ *                 else with the controller's key at the next timestamp. SETUP_SIGNING instead
+ *                 installs its secret_key field (payload bytes 10-41; all zero: removes the key),
+ *                 sent unsigned when s & 0x02 or the controller has no key, else signed with it.
+ *   op 0x80-0xBF  a well-framed unsigned message the link handles (id chosen by op), payload =
+ *                 the next up to 64 bytes (its first byte also picks the host; a COMMAND_LONG's
+ *                 command is picked by its param7's first byte, payload byte 24, a parameter no
+ *                 command here uses, so that commands with exact float arguments are reached)
  *   op 0xC0-0xFF  a message of any id of the dialect cut short: sel_lo sel_hi cut, then up to
  *                 64 payload bytes; the id is entry sel % count, the frame loses 1 + cut %
  *                 (length - 1) bytes at its end (cut 0-10: the 1-11 bytes a USART overrun costs)
- * Each operation is followed by (op & 7) + 1 ms of polling.
+ * Each operation is followed by (op & 7) + 1 ms of polling. The controller boots provisioned
+ * (SEG_INDEX 0, CTRL_INDEX 0), so homing and arming are reachable.
  *
  * Properties checked on every input:
  *  - no output is driven and the driver-enable line is off outside HOMING/ARMED;
+ *  - once the controller has a key, only a correctly signed fresh frame starts HOMING or ARMED:
+ *    no unsigned, wrongly signed, replayed or cut frame, and no line noise;
  *  - after the input, an e-stop from a host that never commanded is acted on at once (its ACK
  *    ACCEPTED, outputs off). The one exception MAVLink's framing allows: the bytes the receiver
  *    still holds, completed by the e-stop's, pass a 16-bit CRC by chance (about 1 in 65536,
@@ -44,11 +55,26 @@ static const uint16_t commands[] = {
 static const mavlink_msg_entry_t entries[] = MAVLINK_MESSAGE_CRCS;
 #define COUNT(a) (sizeof(a) / sizeof((a)[0]))
 
+static const uint32_t signed_ids[] = {
+    MAVLINK_MSG_ID_COMMAND_LONG,       MAVLINK_MSG_ID_TDCR_CABLE_SETPOINT,
+    MAVLINK_MSG_ID_PARAM_SET,          MAVLINK_MSG_ID_SETUP_SIGNING,
+    MAVLINK_MSG_ID_COMMAND_INT,        MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+    MAVLINK_MSG_ID_HEARTBEAT,
+};
+
 #define HOST_SYS 255
 #define ESTOP_HOST 77   /* a component id no fuzzed message uses: never the commander */
 
-static void frame_message(uint32_t msgid, const uint8_t *payload, size_t len, uint8_t selector,
-                          uint8_t *frame, uint16_t *frame_len)
+/* The hosts' own channel states: never the controller's (MAVLINK_COMM_0 is its, and signs with
+ * its key once it has one). */
+static mavlink_status_t unsigned_host;
+static mavlink_status_t signed_host;
+static mavlink_signing_t host_signing;
+static uint8_t last_signed[MAVLINK_MAX_PACKET_LEN];
+static uint16_t last_signed_len;
+
+static void frame_with(mavlink_status_t *host_status, uint32_t msgid, const uint8_t *payload,
+                       size_t len, uint8_t selector, uint8_t *frame, uint16_t *frame_len)
 {
     const mavlink_msg_entry_t *entry = mavlink_get_msg_entry(msgid);
     mavlink_message_t msg;
@@ -57,14 +83,59 @@ static void frame_message(uint32_t msgid, const uint8_t *payload, size_t len, ui
     memcpy(_MAV_PAYLOAD_NON_CONST(&msg), payload, len);
     msg.msgid = msgid;
     if (msgid == MAVLINK_MSG_ID_COMMAND_LONG && entry->max_msg_len >= 30) {
-        uint16_t cmd = commands[selector % COUNT(commands)];
+        uint8_t pick = len > 24 ? payload[24] : selector;
+        uint16_t cmd = commands[pick % COUNT(commands)];
         memcpy(_MAV_PAYLOAD_NON_CONST(&msg) + 28, &cmd, 2);   /* command field offset */
         _MAV_PAYLOAD_NON_CONST(&msg)[30] = 1;                  /* target_system         */
     }
+    if (msgid == MAVLINK_MSG_ID_SETUP_SIGNING && entry->max_msg_len >= 10) {
+        _MAV_PAYLOAD_NON_CONST(&msg)[8] = 1;                   /* target_system         */
+        _MAV_PAYLOAD_NON_CONST(&msg)[9] = 0;                   /* target_component: any */
+    }
     uint8_t host = (selector & 0x80) ? 191 : 190;              /* two hosts: the commander rule */
-    mavlink_finalize_message_chan(&msg, HOST_SYS, host, MAVLINK_COMM_0, entry->min_msg_len,
-                                  entry->max_msg_len, entry->crc_extra);
+    mavlink_finalize_message_buffer(&msg, HOST_SYS, host, host_status, entry->min_msg_len,
+                                    entry->max_msg_len, entry->crc_extra);
     *frame_len = mavlink_msg_to_send_buffer(frame, &msg);
+}
+
+static void frame_message(uint32_t msgid, const uint8_t *payload, size_t len, uint8_t selector,
+                          uint8_t *frame, uint16_t *frame_len)
+{
+    frame_with(&unsigned_host, msgid, payload, len, selector, frame, frame_len);
+}
+
+/* A signed op (see the grammar); true when the controller must refuse the frame for its
+ * signature (a wrong key, or unsigned to a keyed controller). A replay is left unjudged: the
+ * frame it repeats may never have arrived whole (cut by the bytes before it). */
+static bool frame_signed(uint8_t op, uint8_t s, const uint8_t *payload, size_t len, uint8_t *frame,
+                         uint16_t *frame_len)
+{
+    const signing_t *keys = &app_instance()->signing;
+    uint32_t msgid = signed_ids[op % COUNT(signed_ids)];
+    if (msgid == MAVLINK_MSG_ID_SETUP_SIGNING && ((s & 0x02) || !keys->keyed)) {
+        frame_message(msgid, payload, len, s, frame, frame_len);
+        return keys->keyed;
+    }
+    if ((s & 0x20) && last_signed_len > 0) {
+        memcpy(frame, last_signed, last_signed_len);
+        *frame_len = last_signed_len;
+        return false;
+    }
+    memcpy(host_signing.secret_key, keys->mav.secret_key, sizeof host_signing.secret_key);
+    if (s & 0x40) {
+        host_signing.secret_key[s & 31] ^= (uint8_t)(1u + (s >> 1));
+    }
+    host_signing.flags = MAVLINK_SIGNING_FLAG_SIGN_OUTGOING;
+    signed_host.signing = &host_signing;
+    frame_with(&signed_host, msgid, payload, len, s, frame, frame_len);
+    memcpy(last_signed, frame, *frame_len);
+    last_signed_len = *frame_len;
+    return keys->keyed && (s & 0x40) != 0;
+}
+
+static bool active(void)
+{
+    return controller_outputs_active(&app_instance()->control.controller);
 }
 
 static void drain_output(void)
@@ -146,9 +217,9 @@ static void send_estop_and_check(void)
         return;   /* test-only hang: the hardware watchdog's job */
     }
     drain_output();
-    mavlink_message_t msg;
-    mavlink_msg_command_long_pack_chan(HOST_SYS, ESTOP_HOST, MAVLINK_COMM_0, &msg, 0, 0,
-                                       MAV_CMD_TDCR_ESTOP, 0, 0, 0, 0, 0, 0, 0, 0);
+    mavlink_message_t msg;   /* unsigned: obeyed with or without a key */
+    mavlink_msg_command_long_pack_status(HOST_SYS, ESTOP_HOST, &unsigned_host, &msg, 0, 0,
+                                         MAV_CMD_TDCR_ESTOP, 0, 0, 0, 0, 0, 0, 0, 0);
     uint8_t stream[2 * MAVLINK_MAX_PACKET_LEN + 1];
     size_t held = app->transport.rx.len;
     memcpy(stream, app->transport.rx.buf, held);
@@ -176,9 +247,16 @@ static void send_estop_and_check(void)
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
+    static const app_param_override_t provisioned[] = {{"SEG_INDEX", 0.0f}, {"CTRL_INDEX", 0.0f}};
+    static const app_options_t options = {provisioned, 2};
     fake_reset();
     fake_time_set_us(1000);
-    app_init(NULL);
+    app_init(&options);
+    memset(&unsigned_host, 0, sizeof unsigned_host);
+    memset(&signed_host, 0, sizeof signed_host);
+    memset(&host_signing, 0, sizeof host_signing);
+    host_signing.timestamp = 100000000000ull;   /* 2015 + 11.6 days, in 10 us units */
+    last_signed_len = 0;
     while (size > 0) {
         uint8_t op = data[0];
         data++;
@@ -186,10 +264,22 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         size_t take;
         uint8_t frame[MAVLINK_MAX_PACKET_LEN];
         uint16_t frame_len = 0;
-        if (op < 0x80) {            /* raw bytes, as line noise */
-            take = (size_t)(op & 0x3F) + 1;
+        bool keyed = app_instance()->signing.keyed;
+        bool was_active = active();
+        bool may_start = !keyed;   /* whether this op may arm or start homing */
+        if (op < 0x40) {            /* raw bytes, as line noise */
+            take = (size_t)op + 1;
             take = take < size ? take : size;
             fake_serial_inject(data, take);
+        } else if (op < 0x80) {     /* a signed message */
+            if (size < 1) {
+                break;
+            }
+            take = size - 1 < 64 ? size - 1 : 64;
+            bool must_refuse = frame_signed(op, data[0], data + 1, take, frame, &frame_len);
+            may_start = !keyed || !must_refuse;
+            fake_serial_inject(frame, frame_len);
+            take += 1;
         } else if (op < 0xC0) {     /* a well-framed message with fuzzed payload */
             take = size < 64 ? size : 64;
             uint8_t selector = take > 0 ? data[0] : 0;
@@ -215,6 +305,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             fake_time_advance_us(1000);
             app_poll();
             check_outputs_safe();
+            if (keyed && !may_start && !was_active && active()) {
+                __builtin_trap();   /* moved on a frame that was not correctly signed */
+            }
         }
         drain_output();
     }
