@@ -5,6 +5,9 @@
 #include "ports/stm32f4/reset.h"
 #include "ports/stm32f4/clock.h"
 #include "ports/stm32f4/link_port.h"
+#ifdef TDCR_BENCH_SIGNING
+#include "ports/stm32f4/bench_signing.h"
+#endif
 
 #if BOARD_SIMULATED_PLANT
 /* QEMU runs the image by binary translation: code that runs for the first time is translated
@@ -49,9 +52,18 @@ int main(void)
                     (unsigned)driven_before, (unsigned)driven_after);
     }
     const node_t *n = app_instance();
+#ifdef TDCR_BENCH_SIGNING
+    bool benched = false;
+#endif
     for (;;) {
         app_poll();
         link_port_poll();
+#ifdef TDCR_BENCH_SIGNING
+        if (!benched && n->transport.rx.frames_ok > 0) {   /* once a host listens */
+            benched = true;
+            bench_signing_run();
+        }
+#endif
         sleep_until_interrupt(n);
     }
 }
