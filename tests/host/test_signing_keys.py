@@ -116,3 +116,13 @@ def test_a_signed_connection_signs_and_refuses_unsigned_frames():
     signing.sign_connection(controller, key)
     signed = controller.heartbeat_encode(1, 8, 0, 0, 0).pack(controller)
     assert host.decode(bytearray(signed)).get_type() == "HEARTBEAT"
+
+
+def test_a_passphrase_key_is_mavproxys_and_a_short_one_is_refused(tmp_path):
+    import hashlib
+    key = signing.passphrase_key("correct horse battery")
+    assert key == hashlib.sha256(b"correct horse battery").digest()  # MAVProxy's passphrase_to_key
+    with pytest.raises(signing.SigningKeyError, match="at least 12"):
+        signing.passphrase_key("short")
+    path = tmp_path / "lab.key"
+    assert signing.new_key(path, key=key) == key and signing.read_key(path) == key

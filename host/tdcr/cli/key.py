@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import getpass
 import os
 import pathlib
 import stat
+import sys
 
 from tdcr.cli import targets
 from tdcr.errors import UsageError
@@ -31,6 +33,9 @@ def register(subparsers) -> None:
     new.add_argument("--replace", action="store_true",
                      help="replace an existing key (controllers keyed with it then need `tdcr key install "
                           "--old-key`)")
+    new.add_argument("--passphrase", action="store_true",
+                     help="derive the key from a passphrase read from the terminal (or stdin), as MAVProxy's "
+                          "`signing key PASSPHRASE` does, so that MAVProxy can use the same key")
     new.add_argument("--file", type=pathlib.Path,
                      help="write it here instead of the robot's key path (then name it in the robot file's "
                           "signing_key)")
@@ -47,7 +52,16 @@ def register(subparsers) -> None:
 def run_new(args: argparse.Namespace) -> int:
     robot = targets.load(args)
     path = args.file if args.file is not None else signing.key_path(robot)
-    key = signing.new_key(path, replace=args.replace)
+    given = None
+    if args.passphrase:
+        if sys.stdin.isatty():
+            phrase = getpass.getpass("passphrase: ")
+            if getpass.getpass("again: ") != phrase:
+                raise UsageError("the passphrases differ")
+        else:
+            phrase = sys.stdin.readline().rstrip("\n")
+        given = signing.passphrase_key(phrase)
+    key = signing.new_key(path, replace=args.replace, key=given)
     print(f"new signing key {signing.key_id(key)} for {robot.name} in {path} (mode 0600)")
     if args.file is not None and robot.signing_key != path.absolute():
         print(f"name it in the robot file: signing_key = \"{path}\"")

@@ -96,11 +96,23 @@ def key_for(robot) -> bytes | None:
     return read_key(path)
 
 
-def new_key(path: pathlib.Path, replace: bool = False) -> bytes:
-    """Write a new random key to path (mode 0600, its folder 0700 when created); refuses to
-    overwrite one unless replace."""
+def passphrase_key(passphrase: str) -> bytes:
+    """The key MAVProxy's signing module makes of a passphrase (`signing key PASSPHRASE`): its
+    SHA-256. Only as strong as the passphrase: for labs that also use MAVProxy."""
+    if len(passphrase) < 12:
+        raise SigningKeyError("a passphrase for a signing key needs at least 12 characters (a random key, "
+                              "`tdcr key new` without --passphrase, is stronger)")
+    try:
+        return hashlib.sha256(passphrase.encode("ascii")).digest()
+    except UnicodeEncodeError:
+        raise SigningKeyError("MAVProxy hashes ASCII passphrases only: use ASCII characters") from None
+
+
+def new_key(path: pathlib.Path, replace: bool = False, key: bytes | None = None) -> bytes:
+    """Write a new key to path (random unless given; mode 0600, its folder 0700 when created);
+    refuses to overwrite one unless replace."""
     path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-    key = secrets.token_bytes(KEY_BYTES)
+    key = secrets.token_bytes(KEY_BYTES) if key is None else key
     while key == bytes(KEY_BYTES):  # pragma: no cover - 2^-256
         key = secrets.token_bytes(KEY_BYTES)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
