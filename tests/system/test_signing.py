@@ -270,3 +270,32 @@ def test_an_unsigned_estop_still_stops_a_signed_motion(keyed):
         # 0.1 s for the last setpoint's momentum (the plant's 0.05 s time constant), then still.
         after = sim.plant_log(keyed.controllers[0], covering_us=end_us).between(stop_us + 100_000)
         assert float(np.abs(after.output_mm - after.output_mm[0]).max()) < UNCHANGED_MM
+
+
+def test_signing_over_the_can_bus(start_sim):
+    """The same key over the simulated CAN bus: `tdcr sim start` keys the boards, `tdcr` moves the
+    robot signed, an unsigned PARAM_SET sent through tdcr's own CAN link changes nothing."""
+    from tdcr.link import Channel
+
+    assert tdcr("key", "new").returncode == 0
+    state = start_sim("prototype", bus="can", assign=True, plant_log=True, time_scale=1.0)
+    shown = tdcr("status")
+    assert shown.returncode == 0, shown.stderr
+    assert "signing: key installed, unsigned commands refused" in shown.stdout
+    assert tdcr("home", "--method", "current", timeout=120).returncode == 0
+    with _signed_link(state) as link:
+        result, travel = _plant_travel_mm(state, link, lambda: tdcr(
+            "move", "--position", "0.0334,0,0.2166", "--tolerance", "2", "--arm", timeout=120))
+        assert result.returncode == 0, result.stderr
+        assert travel > 5.0
+    plain = Channel(state.connections[0], source_component=STRANGER)
+    try:
+        with plain.waiter(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "PID_KP") as values:
+            plain.send("param_request_read", 1, 25, b"PID_KP", -1)
+            before = values.get(5.0)
+            assert before is not None
+            plain.send("param_set", 1, 25, b"PID_KP", before.param_value + 0.25, 9)
+            after = values.get(5.0)
+            assert after is not None and after.param_value == pytest.approx(before.param_value)
+    finally:
+        plain.close()
