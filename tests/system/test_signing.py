@@ -148,6 +148,13 @@ def test_key_show_names_the_file_and_refuses_a_key_others_can_read(keyed, own_co
     shown = tdcr("key", "show")
     assert shown.returncode == 0 and "mode 0600" in shown.stdout and signing.key_id(_key()) in shown.stdout
     path = own_config / "tdcr" / "keys" / "prototype.key"
+    path.rename(path.with_suffix(".away"))
+    try:
+        keyless = tdcr("status")  # unsigned: the controller refuses even to describe itself
+        assert keyless.returncode == 3
+        assert "has a signing key and refuses unsigned commands" in keyless.stderr, keyless.stderr
+    finally:
+        path.with_suffix(".away").rename(path)
     os.chmod(path, 0o644)
     try:
         refused = tdcr("status")

@@ -115,6 +115,10 @@ def read_segment_infos(channel: Channel, system_id: int, component_id: int,
                 commands.send(MAV_CMD_REQUEST_MESSAGE,
                               [protocol.MAVLINK_MSG_ID_TDCR_SEGMENT_INFO, -1], timeout=timeout, retries=0)
             except CommandError as exc:
+                if exc.result is not None and any("unsigned" in r for r in exc.reasons):
+                    raise LinkError(f"controller {controller_index(component_id)} on {channel.connection} "
+                                    f"has a signing key and refuses unsigned commands: this robot's key "
+                                    f"is not here (`tdcr key show`; docs/signing.md)") from None
                 if exc.result is not None:  # a real refusal, not a lost packet
                     raise LinkError(f"{exc}: the controller cannot describe itself "
                                     f"(firmware too old? reflash it with `tdcr flash`)") from None
