@@ -252,9 +252,13 @@ def provision_board(connection: str, robot: Robot, config: ControllerConfig, tim
     changed and check that it answers under its new identity. `say` gets each line of progress."""
     from tdcr import inventory  # the survey's link stack; the parameter maths above needs none of it
 
-    from tdcr.link import signing
+    from tdcr.link import keying, signing
 
     key = signing.key_for(robot)
+    if key is not None and not dry_run:
+        # The robot's board gets the robot's key as it gets its identity (a new board has none;
+        # one that has it keeps it; one with another key is refused, naming --old-key).
+        keying.install([connection], key, timeout=timeout, say=lambda line: say(f"signing: {line}"))
     with inventory.survey([connection], timeout=timeout, signing_key=key) as found:
         board = _board_on(found, config)
         if board.dialect_ok is False:
