@@ -93,6 +93,18 @@ def test_batch_forward_equals_the_loop():
             np.testing.assert_allclose(rotations[i], frame[:3, :3], atol=1e-14)
 
 
+def test_forward_takes_no_segments_and_bends_given_as_lists():
+    # The first segment has its own path in the kernel (no products with the base's identity).
+    np.testing.assert_array_equal(forward([]), np.eye(4))
+    bends = [Bend(0.8, -0.3, 0.2), Bend(-1.1, 0.4, 0.18)]
+    for count in (1, 2):
+        expected = np.eye(4)
+        for bend in bends[:count]:
+            expected = expected @ segment_matrix(bend)
+        np.testing.assert_allclose(forward([list(b) for b in bends[:count]]), expected, atol=1e-15)
+        np.testing.assert_allclose(forward(bends[:count]), expected, atol=1e-15)
+
+
 def test_distal_cables_run_through_proximal_segments():
     bends = [arc_to_bend(Arc(0.22, 4.0, 0.5)), arc_to_bend(Arc(0.22, 6.0, -2.0))]
     lengths = cable_lengths(EXTENDED, bends)

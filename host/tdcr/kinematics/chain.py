@@ -98,10 +98,18 @@ def _chain_pose(q: Sequence[float]):
     """Tip rotation (9 floats, row-major) and position (3 floats) of flat joints q: scalar math,
     no arrays (numpy costs more than the arithmetic at this size). forward() and
     segment_frames() run on it; ChainModel.pose is the same loop with Jacobians."""
-    r00 = r11 = r22 = 1.0
-    r01 = r02 = r10 = r12 = r20 = r21 = 0.0
-    px = py = pz = 0.0
-    for i in range(0, len(q), 3):
+    if not q:
+        return (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+    # The first segment's frame is the base's, so R = L and p = l: no products (on one segment,
+    # the products were a third of forward()'s time).
+    u, v, s = q[0], q[1], q[2]
+    sinc, g, c = shape_factors(math.sqrt(u * u + v * v))
+    guv, su, sv = g * u * v, sinc * u, sinc * v
+    r00, r01, r02 = 1.0 - g * u * u, -guv, su
+    r10, r11, r12 = -guv, 1.0 - g * v * v, sv
+    r20, r21, r22 = -su, -sv, c
+    px, py, pz = s * g * u, s * g * v, s * sinc
+    for i in range(3, len(q), 3):
         u, v, s = q[i], q[i + 1], q[i + 2]
         sinc, g, c = shape_factors(math.sqrt(u * u + v * v))
         guu, guv, gvv, su, sv = g * u * u, g * u * v, g * v * v, sinc * u, sinc * v
@@ -140,10 +148,13 @@ def segment_frames(bends: Sequence[Bend]) -> list[np.ndarray]:
 
 def forward(bends: Sequence[Bend]) -> np.ndarray:
     """4x4 tip transform of the chain in the base frame (one configuration)."""
-    try:
-        q = sum(bends, ())  # Bends are tuples: 0.2 us, where a flattening list takes 0.5
-    except TypeError:  # bends given as lists
-        q = [x for bend in bends for x in bend]
+    if len(bends) == 1:
+        q = bends[0]  # one segment's bend is the flat joint vector already
+    else:
+        try:
+            q = sum(bends, ())  # Bends are tuples: 0.2 us, where a flattening list takes 0.5
+        except TypeError:  # bends given as lists
+            q = [x for bend in bends for x in bend]
     return _frame(*_chain_pose(q))
 
 
