@@ -22,6 +22,7 @@ FLAGS = ["-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{ROOT / 'firmware
          "-isystem", str(MAVLINK)]
 CALLGRIND_TICKS = 5000
 WALL_TICKS = 200000
+GOAL_INSTRUCTIONS_6 = 2000  # issue 19: a 6-actuator tick within 2000 instructions
 
 
 def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
@@ -93,6 +94,9 @@ def main() -> int:
     for n in (3, 6):
         print(f"{n:>10} {ir[n]:>12.0f} {ns[n]:>10.0f} {ns[n] / 1e4:>9.3f}%")
     print(f"ratio 6/3: instructions {ir[6] / ir[3]:.2f}x, wall time {ns[6] / ns[3]:.2f}x")
+    tick_met = ir[6] <= GOAL_INSTRUCTIONS_6
+    print(f"goal: 6 actuators <= {GOAL_INSTRUCTIONS_6} instructions: "
+          f"{ir[6]:.0f} ({ir[6] / GOAL_INSTRUCTIONS_6:.2f}x the goal), {'met' if tick_met else 'NOT MET'}")
 
     rows.append(("x86-64 gcc -O2", *core_sizes("gcc", "size", [])))
     if shutil.which("arm-none-eabi-gcc") and shutil.which("arm-none-eabi-size"):
@@ -105,7 +109,7 @@ def main() -> int:
     print(f"{'build':<20} {'text':>8} {'data':>6} {'bss':>7} {'flash':>8} {'RAM':>7}")
     for name, text, data, bss in rows:
         print(f"{name:<20} {text:>8} {data:>6} {bss:>7} {text + data:>8} {data + bss:>7}")
-    return 0
+    return 0 if tick_met else 1
 
 
 if __name__ == "__main__":
