@@ -178,7 +178,7 @@ def test_a_stack_overflow_hits_the_guard_cuts_the_outputs_and_resets_with_its_ca
 
         def rebooted():
             status = link.telemetry.statuses.get(controller.component_id)
-            return status if status.reset_cause == protocol.TDCR_RESET_CAUSE_FAULT else None
+            return status if status is not None and status.reset_cause == protocol.TDCR_RESET_CAUSE_FAULT else None
 
         status = wait_for(rebooted, 5.0, "a reset by the fault after the overflow")
         assert time.monotonic() - faulted_at < 3.0
