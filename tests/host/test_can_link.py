@@ -1,5 +1,6 @@
 """tdcr.can.link: pymavlink over the simulated bus (socketcand), loss and corruption, connection strings."""
 
+import threading
 import time
 
 import pytest
@@ -81,6 +82,38 @@ def test_three_controllers_and_host_connections_see_only_their_peer(mav):
         finally:
             for conn in [*controllers.values(), *hosts.values()]:
                 conn.close()
+
+
+def test_a_request_sent_as_soon_as_the_connection_opens_gets_its_answer(mav):
+    # A socketcand server may not forward frames to a client straight after its handshake (the
+    # bus simulator waits busim.JOIN_DELAY): an answer to a frame sent then was lost, so every
+    # new connection's first request went unanswered.
+    with BusSimulator(seed=1) as sim:
+        controller = mavcan(url(sim, 0, local=1), source_system=1, source_component=25)
+        stop = threading.Event()
+
+        def answer():  # a controller that answers each parameter read at once
+            while not stop.is_set():
+                msg = controller.recv_match(type="PARAM_REQUEST_READ", blocking=True, timeout=0.05)
+                if msg is not None:
+                    controller.mav.param_value_send(b"PID_KP", 2.5, 9, 1, 0)
+
+        responder = threading.Thread(target=answer, daemon=True)
+        try:
+            assert sim.wait_clients(1)
+            responder.start()
+            for attempt in range(3):  # a new connection each time: each one's first request
+                host = open_connection(url(sim, 1), 255, 190, dialect="tdcr")
+                try:
+                    host.mav.param_request_read_send(1, 25, b"PID_KP", -1)
+                    answer_msg = host.recv_match(type="PARAM_VALUE", blocking=True, timeout=2.0)
+                    assert answer_msg is not None, f"connection {attempt}: the first request went unanswered"
+                finally:
+                    host.close()
+        finally:
+            stop.set()
+            responder.join(timeout=1.0)
+            controller.close()
 
 
 @pytest.mark.parametrize("drop_rate, corrupt_rate", [(0.01, 0.0), (0.0, 0.01)])

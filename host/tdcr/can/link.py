@@ -34,6 +34,12 @@ INTERFACES = ("socketcand", "socketcan", "slcan", "gs_usb")
 DEFAULT_BITRATE = 1_000_000
 _EXPIRE_EVERY = 0.05  # s between sweeps for stalled partial frames
 _DRAIN_LIMIT = 512    # CAN frames taken per receive call, so a flood cannot starve the caller
+# python-can's socketcand client reads the handshake's `< ok >` with one recv() and fails on
+# anything glued to it, so a server must not forward frames at once (the bus simulator waits
+# busim.JOIN_DELAY). A reply to a frame sent in that time is not delivered: a freshly opened bus
+# waits it out before anything is sent (seen: every new connection's first request went
+# unanswered).
+_SOCKETCAND_JOIN_S = 0.06
 
 
 class CanConnectionError(ValueError):
@@ -133,6 +139,8 @@ class _SharedBus:
             shared = cls._open.get(key)
             if shared is None or shared._closed.is_set():
                 shared = cls._open[key] = cls(key, make_bus())
+                if spec.interface == "socketcand":
+                    time.sleep(_SOCKETCAND_JOIN_S)
             frames: queue.SimpleQueue = queue.SimpleQueue()
             with shared._subscribers_lock:
                 shared._subscribers = shared._subscribers + [(spec.node, frames)]
