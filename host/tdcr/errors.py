@@ -41,11 +41,12 @@ class CommandError(LinkError):
     """A COMMAND_LONG was refused or never acknowledged; `command` and `result` say which and why."""
 
     def __init__(self, message: str, command: int = 0, result: int | None = None,
-                 reasons: tuple[str, ...] = ()):
+                 reasons: tuple[str, ...] = (), signed_reply: bool = False):
         super().__init__(message)
         self.command = command
         self.result = result  # MAV_RESULT, None when no COMMAND_ACK arrived
         self.reasons = reasons  # the controller's STATUSTEXTs that came with a refusal
+        self.signed_reply = signed_reply  # the COMMAND_ACK carried a signature: the sender is keyed
 
 
 class ParamError(LinkError):

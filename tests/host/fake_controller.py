@@ -142,6 +142,15 @@ class FakeController:
     def __exit__(self, *exc):
         self.stop()
 
+    def sign_with(self, key: bytes) -> None:
+        """Sign every frame sent from now on, as a keyed controller does (receiving is unchanged)."""
+        with self._lock:
+            self._mav.signing.secret_key = key
+            self._mav.signing.link_id = 0
+            self._mav.signing.timestamp = 1
+            self._mav.signing.sign_outgoing = True
+            self._mav.signing.allow_unsigned_callback = lambda mav, msg_id: True
+
     def inject_fault(self, flags: int) -> None:
         """A latched fault as the firmware would raise it: outputs off, state FAULT, a STATUSTEXT."""
         with self._lock:

@@ -85,6 +85,20 @@ def test_dialect_mismatch_names_segment_board_and_remedy(fakes, link_to):
     assert len(link_to(good, bad, check_dialects=False).controllers) == 2
 
 
+def test_a_keyed_controller_refusing_to_describe_itself_is_named_as_keyed(fakes, link_to):
+    # Its ACK is signed (a keyed controller signs every frame), while the STATUSTEXT that says
+    # why comes at most once a second and may be missing: the signature alone tells.
+    keyed = fakes(index=0, segments=(0,))
+    keyed.sign_with(bytes(range(1, 33)))
+    keyed.ack_override[protocol.MAV_CMD_REQUEST_MESSAGE] = protocol.MAV_RESULT_DENIED
+    with pytest.raises(LinkError, match="has a signing key and refuses unsigned commands"):
+        link_to(keyed)
+    old = fakes(index=1, segments=(1,))
+    old.ack_override[protocol.MAV_CMD_REQUEST_MESSAGE] = protocol.MAV_RESULT_DENIED
+    with pytest.raises(LinkError, match="cannot describe itself"):
+        link_to(old)
+
+
 def test_an_unassigned_controller_cannot_be_driven_and_the_error_says_how_to_fix_it(fakes, link_to):
     fresh = fakes(index=0, segments=(255,))
     with pytest.raises(LinkError, match=r"unassigned .*tdcr flash --segment N"):

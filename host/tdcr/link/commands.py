@@ -75,6 +75,7 @@ def result_name(dialect, result: int) -> str:
 
 
 MAV_SEVERITY_WARNING = 4
+MAVLINK_IFLAG_SIGNED = 0x01  # MAVLink 2 incompat flag: the frame carries a signature block
 
 
 class CommandClient:
@@ -170,5 +171,9 @@ class CommandClient:
             if text.rstrip("\0") and text.rstrip("\0") not in texts:
                 texts.append(text.rstrip("\0"))
         said = f": the controller says \"{'; '.join(texts)}\"" if texts else ""
+        # A keyed controller signs every frame: the ACK's header says so even to a link without
+        # the key (pymavlink then cannot check the signature, but the flag is in the frame).
+        header = getattr(ack, "_header", None)
+        signed = bool(getattr(header, "incompat_flags", 0) & MAVLINK_IFLAG_SIGNED)
         raise error(f"{self.who}: {name} {meaning}{said}", command=command, result=ack.result,
-                    reasons=tuple(texts))
+                    reasons=tuple(texts), signed_reply=signed)

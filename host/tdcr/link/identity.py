@@ -115,7 +115,10 @@ def read_segment_infos(channel: Channel, system_id: int, component_id: int,
                 commands.send(MAV_CMD_REQUEST_MESSAGE,
                               [protocol.MAVLINK_MSG_ID_TDCR_SEGMENT_INFO, -1], timeout=timeout, retries=0)
             except CommandError as exc:
-                if exc.result is not None and any("unsigned" in r for r in exc.reasons):
+                # A refusal signed by the controller, to this unsigned link: it has a key. (Its
+                # STATUSTEXT saying so comes at most once a second, so it may be missing.)
+                keyed = exc.signed_reply and not channel.signed
+                if exc.result is not None and (keyed or any("unsigned" in r for r in exc.reasons)):
                     raise LinkError(f"controller {controller_index(component_id)} on {channel.connection} "
                                     f"has a signing key and refuses unsigned commands: this robot's key "
                                     f"is not here (`tdcr key show`; docs/signing.md)") from None
