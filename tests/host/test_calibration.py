@@ -338,6 +338,20 @@ def test_time_offset_auto_finds_the_trackers_clock_and_at_rest_keeps_one_sample_
         calibration_data.load([str(moving)], robot, [str(tracker)], 17.31, rest_only=True)
 
 
+def test_a_hold_jittering_one_encoder_count_either_way_is_at_rest_throughout():
+    # A holding controller's readings (0.05 mm counts) wander a count either side; readings 2
+    # counts apart differ by 1.0000000000000167e-4 m here, just beyond a 0.1 mm limit, which
+    # split holds into two samples of one measurement (seen in the SITL calibration under load).
+    times = np.arange(0.0, 2.0, 0.05)
+    readings = np.resize([0.23150, 0.23155, 0.23150, 0.23145], len(times))  # as recorded
+    lengths = readings[:, None] * np.ones(3)
+    at = np.arange(0.3, 1.7, 0.01)
+    assert calibration_data.at_rest(times, lengths, at).all()
+    moved = lengths.copy()
+    moved[20:, 0] += 0.00015  # three counts: a move, not jitter
+    assert not calibration_data.at_rest(times, moved, np.array([1.0])).any()
+
+
 def test_recovery_compares_what_the_data_can_see():
     from tdcr.calibration import recovery
     truth, x_true, hidden = calibrated(EXTENDED, seed=5, stretch=0.2)

@@ -36,11 +36,14 @@ ALIGN_STEP = 0.02  # s
 ALIGN_SMOOTHING = 0.2  # s
 ALIGN_MIN_CORRELATION = 0.5
 # --at-rest: a tracker sample counts as quasi-static if no recorded cable moved more than
-# REST_SPAN within REST_WINDOW either side of it (2 encoder counts of the seed's actuators at
-# 20 counts/mm: what a holding controller jitters by). Samples on a ramp carry the two clocks'
-# misalignment times the motion's speed, an error no model of the robot holds.
+# REST_SPAN within REST_WINDOW either side of it: 2 encoder counts of the seed's actuators at
+# 20 counts/mm (what a holding controller jitters by, one count either way) and half a count
+# more. Exactly 2 counts (0.1 mm) put the limit on the readings' own quantum: the difference of
+# two readings 2 counts apart rounds to either side of 0.1 mm, and holds came apart into two
+# samples of one measurement. Samples on a ramp carry the two clocks' misalignment times the
+# motion's speed, an error no model of the robot holds.
 REST_WINDOW = 0.25  # s
-REST_SPAN = 0.0001  # m
+REST_SPAN = 0.000125  # m
 
 
 @dataclass
