@@ -33,9 +33,11 @@ def robot_file(segments: int, folder: pathlib.Path) -> pathlib.Path:
     text = ['name = "bench"', "[actuator]", "stroke = 0.150", "max_speed = 0.0057", "home_position = 0.075",
             "max_pull_force = 1500.0", "max_push_force = 1200.0"]
     for k in range(segments):
-        offset = 60 * (k % 2)
+        # Each segment's holes turned by 120 / segments degrees from the last: all 3 x segments
+        # holes of the base disks evenly apart (the robot file refuses holes that collide).
+        offset = 120.0 / segments * k
         text += ["[[segments]]", "length = 0.22", "tendon_radius = 0.035", "sections = 7",
-                 f"tendon_angles_deg = [{90 + offset}, {210 + offset}, {330 + offset}]",
+                 f"tendon_angles_deg = [{90 + offset:g}, {210 + offset:g}, {(330 + offset) % 360:g}]",
                  "extensible = false", "max_curvature = 7.142857142857143"]
     path = folder / f"bench_{segments}.toml"
     path.write_text("\n".join(text) + "\n")
