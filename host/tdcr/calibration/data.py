@@ -36,14 +36,16 @@ ALIGN_STEP = 0.02  # s
 ALIGN_SMOOTHING = 0.2  # s
 ALIGN_MIN_CORRELATION = 0.5
 # --at-rest: a tracker sample counts as quasi-static if no recorded cable moved more than
-# REST_SPAN within REST_WINDOW either side of it: 2 encoder counts of the seed's actuators at
-# 20 counts/mm (what a holding controller jitters by, one count either way) and half a count
-# more. Exactly 2 counts (0.1 mm) put the limit on the readings' own quantum: the difference of
-# two readings 2 counts apart rounds to either side of 0.1 mm, and holds came apart into two
-# samples of one measurement. Samples on a ramp carry the two clocks' misalignment times the
-# motion's speed, an error no model of the robot holds.
+# REST_SPAN within REST_WINDOW either side of it (2 encoder counts of the seed's actuators at
+# 20 counts/mm: what a holding controller jitters by, one count either way). Compared with
+# REST_ROUNDING to spare: two readings exactly 2 counts apart differ by 1.0000000000000167e-4 m
+# or 9.999999999998899e-05 m as their values fall, and holds came apart into two samples of one
+# measurement. (A limit half a count wider was tried: the SITL calibration then found fewer
+# holds and recovered its plant worse.) Samples on a ramp carry the two clocks' misalignment
+# times the motion's speed, an error no model of the robot holds.
 REST_WINDOW = 0.25  # s
-REST_SPAN = 0.000125  # m
+REST_SPAN = 0.0001  # m
+REST_ROUNDING = 1e-9  # m
 
 
 @dataclass
@@ -239,7 +241,7 @@ def at_rest(times: np.ndarray, lengths: np.ndarray, at: np.ndarray) -> np.ndarra
         ends = np.array([[np.interp(edge, times, column) for column in lengths.T]
                          for edge in (tau - REST_WINDOW, tau + REST_WINDOW)])
         window = np.concatenate([ends, lengths[a:b]])
-        out[k] = float(np.max(window.max(axis=0) - window.min(axis=0))) <= REST_SPAN
+        out[k] = float(np.max(window.max(axis=0) - window.min(axis=0))) <= REST_SPAN + REST_ROUNDING
     return out
 
 

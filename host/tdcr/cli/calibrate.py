@@ -82,7 +82,7 @@ def _data_options(parser: argparse.ArgumentParser) -> None:
                         help="robot axes of a 2-D Tracker export's x and y (default x,z)")
     parser.add_argument("--at-rest", action="store_true",
                         help="of a tdcr recording, only the tracker samples at which every cable was at rest "
-                             "(within 0.125 mm for 0.25 s either side): the holds of a calibration motion, free "
+                             "(within 0.1 mm for 0.25 s either side): the holds of a calibration motion, free "
                              "of the two clocks' misalignment")
 
 
