@@ -63,7 +63,9 @@ tendon_stretch = 0.18
 """
 # Tip targets (base frame, m) driven with the nominal and with the calibrated file.
 TARGETS = ((0.06, 0.03, 0.41), (-0.05, 0.05, 0.415), (0.0, -0.07, 0.405), (0.04, -0.04, 0.425))
-RECOVERY_SIGMAS = 3.0  # every fitted quantity within this many of its reported 1-sigma
+# The recovery fails the demo when the fit is off beyond its uncertainty by tests a right fit
+# fails this often (recovery.verdict: all quantities together, and each one).
+RECOVERY_CHANCE = 1e-3
 MIN_IMPROVEMENT = 5.0  # the calibrated model's mean tip error at most a fifth of the nominal's
 
 
@@ -209,6 +211,9 @@ def part_calibration() -> dict:
     after = result.errors
     print(f"\n{len(z)} quantities: {np.mean(z <= 1):.0%} within 1 sigma, {np.mean(z <= 2):.0%} within 2, "
           f"largest {z.max():.2f} sigma (a Gaussian fit: 68 %, 95 %)")
+    check = recovery.consistency(result, truth)
+    print(f"all together: chi-square {check.distance2:.1f} on {check.dof} degrees of freedom, p = {check.p:.2f} "
+          f"(a fit with a right covariance: p uniform in 0..1)")
     print(f"tip error on the calibration data (tracker frame, {len(dataset)} samples at rest): nominal model "
           f"(its best rigid frame) {np.mean(before) * 1e3:.2f} mm, calibrated {np.mean(after) * 1e3:.2f} mm, "
           f"{np.mean(before) / np.mean(after):.1f}x less")
@@ -219,10 +224,7 @@ def part_calibration() -> dict:
     mean_before, mean_after = np.mean(driven["nominal"]), np.mean(driven["calibrated"])
     print(f"  {'mean':>24}  {mean_before * 1e3:8.2f}  {mean_after * 1e3:10.2f}   "
           f"{mean_before / mean_after:.1f}x less")
-    problems = []
-    if z.max() > RECOVERY_SIGMAS:
-        worst = max(quantities, key=lambda q: abs(q.z))
-        problems.append(f"{worst.name} is {worst.z:+.1f} sigma off its hidden value")
+    problems = recovery.verdict(result, truth, RECOVERY_CHANCE)
     if np.mean(before) < MIN_IMPROVEMENT * np.mean(after):
         problems.append(f"the calibration cut the tip error only {np.mean(before) / np.mean(after):.1f}x")
     if problems:

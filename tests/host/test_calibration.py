@@ -380,3 +380,52 @@ def test_recovery_compares_what_the_data_can_see():
         + hidden.calibration.tendon_offsets[1:]))
     off = {q.name: q.z for q in recovery.compare(result, shifted)}
     assert off["tendon 0 offset"] == pytest.approx(quantities[-6].z - 10, abs=1e-6)
+    # The verdict: nothing wrong with the fit against its truth; the moved one named.
+    assert recovery.verdict(result, hidden) == []
+    assert 0.001 < recovery.consistency(result, hidden).p
+    problems = recovery.verdict(result, shifted)
+    assert any(p.startswith("tendon 0 offset is") for p in problems), problems
+    assert any(p.startswith("the errors together") for p in problems), problems
+
+
+def test_count_readings_give_their_step_and_each_cables_last_move():
+    q = 5e-5
+    # Cable 0 pulled (length falls) 1 mm, overshooting a count and settling back two, then a
+    # holding controller's one-count jitter; cable 1 released by 0.5 mm; cable 2 never moves.
+    c0 = 0.22 - q * np.array([0, 5, 10, 15, 20, 21, 19, 20, 19, 19, 20, 19])
+    c1 = 0.22 + q * np.array([0, 0, 0, 4, 8, 10, 10, 9, 10, 10, 9, 10])
+    c2 = np.full(len(c0), 0.22)
+    lengths = np.stack([c0, c1, c2], axis=1)
+    assert calibration_data.reading_step(lengths) == pytest.approx(q, abs=1e-12)
+    moves = calibration_data.last_move(lengths, q)
+    np.testing.assert_array_equal(moves[:, 0], [0] + [1] * 11)  # settling back is no release
+    np.testing.assert_array_equal(moves[:, 1], [0, 0, 0] + [-1] * 9)  # 4 counts: more than jitter
+    np.testing.assert_array_equal(moves[:, 2], [0] * 12)
+    # Readings that change by no recurring step (continuous, or every row a new value) have none.
+    assert calibration_data.reading_step(np.linspace(0.2, 0.21, 50)[:, None] ** 2) == 0.0
+
+
+def test_the_fit_finds_the_actuators_overshoot_past_their_count_readings():
+    # Holds whose actuators rest a count past their readings in the direction they last moved
+    # (a controller stopping on the count and coasting), read in counts, with a tracker better
+    # than a count's effect on the tip: the fit finds the overshoot and stays within its own
+    # uncertainty; taking the readings as exact, it does not.
+    from tdcr.calibration import recovery
+    _, _, hidden = calibrated(EXTENDED, seed=5, stretch=0.2)
+    rng = np.random.default_rng(9)
+    q, overshoot = 5e-5, 5e-5
+    home = np.array([t.home_length for t in tendon_routing(hidden)])
+    true = np.array([home - cable_lengths(hidden, bends) for bends in random_bends(hidden, rng, 60)])
+    approach = np.sign(true)  # each hold reached from straight, as `calibrate motion` mostly does
+    readings = np.round((true - overshoot * approach) / q) * q
+    tips = predict_tips(hidden, true)
+    tips = tips + rng.normal(0.0, 3e-5, tips.shape)
+    counted = calibration_data.Dataset("holds", np.arange(60.0), readings, tips, [""] * 60, 1.0, ["holds"] * 60,
+                                       np.full(60, q / math.sqrt(12.0)), approach)
+    result = calibration_fit.fit(EXTENDED, counted, MODELS["stretch+holes"])
+    assert abs(result.overshoot - overshoot) < 3 * result.overshoot_sigma < overshoot
+    assert recovery.verdict(result, hidden) == []
+    exact = dataclasses.replace(counted, pull_sigma=np.zeros(60), approach=np.zeros(true.shape))
+    naive = calibration_fit.fit(EXTENDED, exact, MODELS["stretch+holes"])
+    assert naive.overshoot_sigma == 0.0
+    assert recovery.verdict(naive, hidden) != []

@@ -73,8 +73,12 @@ def test_calibration_recovers_the_hidden_plant(start_sim, tmp_path):
     result = fit.fit(nominal, dataset, model.MODELS["stretch+holes"])
     np.testing.assert_allclose(load_robot(calibrated).calibration.tendon_offsets,
                                result.robot.calibration.tendon_offsets, atol=1e-8)
-    quantities = recovery.compare(result, truth)
-    z = np.array([abs(q.z) for q in quantities])
-    assert z.max() < 3.5, "\n".join(recovery.table(quantities))
-    assert np.mean(z < 2) >= 0.8, "\n".join(recovery.table(quantities))
+    # Recovered within the fit's own uncertainty: every quantity and all of them together, by
+    # tests that fail a fit with a right covariance once in a thousand runs (recovery.verdict).
+    # The actuators rest a quarter count past their readings in the direction they moved: the fit
+    # carries that as an unknown of the data (data.py); without it the errors came out 1.2-1.3x
+    # the sigmas and this failed about one run in ten.
+    assert result.overshoot_sigma > 0, "the recording's count readings were not seen"
+    problems = recovery.verdict(result, truth)
+    assert not problems, "\n".join(problems + recovery.table(recovery.compare(result, truth)))
     assert np.mean(report.nominal_errors(nominal, dataset)) > 5 * np.mean(result.errors)

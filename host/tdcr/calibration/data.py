@@ -8,6 +8,16 @@ Two inputs give the same Dataset:
   (Tracker's text export or a t,x,y,z CSV, read as `tdcr validate` reads them). A recording's
   cable length l becomes a pull past home: home_length - l (docs/robot.md).
 Internally everything is in m; `unit` remembers what the file used, so predictions go back in it.
+
+A recording's cable readings are encoder counts, and where an actuator rests within its count
+depends on how it got there: a controller stops it once the count is reached, and it coasts on
+(or its lead screw's backlash leaves the cable behind) in the direction it was going. So each
+sample carries, per cable, the direction of that cable's last move (approach: +1 pulling, -1
+releasing, 0 unknown), for the fit to find the common overshoot (fit.py), and pull_sigma, the
+rest of the reading error (uniform within a count: step / sqrt(12)). Averaging a hold's readings
+removes neither. Without them, a calibration whose tracker is about as good as its encoders
+reports sigmas too small: the SITL calibration's errors came out 1.2-1.3x its sigmas, the sim's
+actuators resting a quarter count past their readings.
 """
 
 from __future__ import annotations
@@ -46,6 +56,10 @@ ALIGN_MIN_CORRELATION = 0.5
 REST_WINDOW = 0.25  # s
 REST_SPAN = 0.0001  # m
 REST_ROUNDING = 1e-9  # m
+READING_STEP_REPEATS = 3
+# A cable's move, for the direction it last moved in: more than this many reading steps (the
+# sim's controllers overshoot a count and settle back two).
+MOVE_STEPS = 3
 
 
 @dataclass
@@ -59,6 +73,17 @@ class Dataset:
     labels: list[str]  # (M,) the motion each sample belongs to ('' = unknown)
     unit: float = 1.0  # the file's length unit per m (1000 for mm)
     files: list[str] = field(default_factory=list)  # (M,) the file each sample came from
+    # (M,) m: 1-sigma error of each pull reading (0: taken as exact, as an ftdcr file's are)
+    pull_sigma: np.ndarray | None = None
+    # (M, actuators): direction of each cable's last move before the sample (+1 pulled, -1
+    # released, 0 unknown: an ftdcr file's)
+    approach: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.pull_sigma is None:
+            self.pull_sigma = np.zeros(len(self.times))
+        if self.approach is None:
+            self.approach = np.zeros(self.pulls.shape)
 
     def __len__(self) -> int:
         return len(self.times)
@@ -66,7 +91,8 @@ class Dataset:
     def subset(self, rows: np.ndarray) -> "Dataset":
         rows = np.asarray(rows)
         return Dataset(self.source, self.times[rows], self.pulls[rows], self.tips[rows],
-                       [self.labels[i] for i in rows], self.unit, [self.files[i] for i in rows])
+                       [self.labels[i] for i in rows], self.unit, [self.files[i] for i in rows],
+                       self.pull_sigma[rows], self.approach[rows])
 
 
 def concatenate(datasets: list[Dataset]) -> Dataset:
@@ -84,6 +110,8 @@ def concatenate(datasets: list[Dataset]) -> Dataset:
         labels=[label for d in datasets for label in d.labels],
         unit=datasets[0].unit,
         files=[f for d in datasets for f in d.files],
+        pull_sigma=np.concatenate([d.pull_sigma for d in datasets]),
+        approach=np.concatenate([d.approach for d in datasets]),
     )
 
 
@@ -229,6 +257,38 @@ def estimate_time_offset(times: np.ndarray, lengths: np.ndarray, track_t: np.nda
     return float(track_t[0] - times[0] + shift * ALIGN_STEP), correlation
 
 
+def reading_step(lengths: np.ndarray) -> float:
+    """The resolution (m) of recorded cable readings (M, actuators): the smallest change between
+    consecutive readings of a cable that recurs (READING_STEP_REPEATS times: a holding
+    controller's one-count jitter, or a slow move count by count); 0 when none does."""
+    steps = np.abs(np.diff(lengths, axis=0)).ravel()
+    # Rounded: readings one count apart differ by 5e-05 m give or take 1e-17 as their values fall.
+    steps = np.round(steps[steps > REST_ROUNDING], 9)
+    values, counts = np.unique(steps, return_counts=True)
+    recurring = values[counts >= READING_STEP_REPEATS]
+    return float(recurring[0]) if len(recurring) else 0.0
+
+
+def last_move(lengths: np.ndarray, step: float) -> np.ndarray:
+    """(M, actuators) direction of each cable's last move up to each recording row, in pull terms
+    (+1: its length fell, the cable was pulled; -1 released; 0 before its first move): a move is
+    a reading more than MOVE_STEPS steps from where the cable last turned, so neither a holding
+    controller's jitter nor its settling back from an overshoot is one."""
+    out = np.zeros(lengths.shape)
+    if step <= 0:
+        return out
+    for c in range(lengths.shape[1]):
+        anchor, direction = lengths[0, c], 0.0
+        for i, reading in enumerate(lengths[:, c]):
+            if abs(reading - anchor) > MOVE_STEPS * step + REST_ROUNDING:
+                direction = 1.0 if reading < anchor else -1.0
+                anchor = reading
+            elif direction and (reading - anchor) * -direction > REST_ROUNDING:
+                anchor = reading  # still going the same way, a count at a time
+            out[i, c] = direction
+    return out
+
+
 def at_rest(times: np.ndarray, lengths: np.ndarray, at: np.ndarray) -> np.ndarray:
     """(K,) bool: whether every cable stayed within REST_SPAN over at -+ REST_WINDOW (recording
     rows times, lengths (M, actuators); the window's ends interpolated)."""
@@ -301,6 +361,11 @@ def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot:
                          f"(use --time-offset)")
     joined = np.stack([np.interp(recording_time, t, lengths[:, i]) for i in range(count)], axis=1)
     times, tips = track.t, track.xyz
+    step = reading_step(lengths)
+    if step > 0:
+        how += f", cable readings in steps of {step * 1e3:.3g} mm"
+    # The direction each cable last moved in before every tracker sample (the row at or before it).
+    approach = last_move(lengths, step)[np.clip(np.searchsorted(t, recording_time, side="right") - 1, 0, len(t) - 1)]
     if rest_only:
         inside &= at_rest(t, lengths, recording_time)
         if not inside.any():
@@ -317,12 +382,13 @@ def read_recording(path: str | pathlib.Path, tracker: str | pathlib.Path, robot:
         times = np.array([track.t[holds == h].mean() for h in ids])
         tips = np.array([_nanmean_columns(track.xyz[holds == h]) for h in ids])
         joined = np.array([joined[holds == h].mean(axis=0) for h in ids])
+        approach = np.array([np.sign(approach[holds == h].mean(axis=0)) for h in ids])
         inside = np.ones(len(ids), dtype=bool)
     home = np.array([tendon.home_length for tendon in tendon_routing(robot)])
     rows = int(inside.sum())
     # A recording names no motions: cross-validation folds such data by file (or time).
     return Dataset(f"{path} + {tracker}{how}", times[inside], home[None, :] - joined[inside], tips[inside],
-                   [""] * rows, 1.0, [str(path)] * rows)
+                   [""] * rows, 1.0, [str(path)] * rows, np.full(rows, step / math.sqrt(12.0)), approach[inside])
 
 
 def _nanmean_columns(values: np.ndarray) -> np.ndarray:

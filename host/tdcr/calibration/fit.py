@@ -1,7 +1,9 @@
 """Fitting a calibration: robust bounded least squares with priors, cross-validation by motion, and the choice among candidate models.
 
 Residuals: the tip error of every measured axis in units of the noise (first NOISE, a fraction
-of the robot's length, then the robust RMS the fit shows, refitted until they agree), under
+of the robot's length, then the robust RMS the fit shows, refitted until they agree; where the
+pull readings have an error of their own, data.py's pull_sigma, each sample's tip error is
+whitened by its covariance noise^2 I + J_p diag(pull_sigma^2) J_p^T, J_p = d tip / d pulls), under
 soft-L1 (quadratic up to ROBUST_SCALE of them, linear beyond, so a mis-tracked frame cannot drag
 the fit), plus one Gaussian prior residual per parameter, (value - nominal) / prior. Each
 parameter's 1-sigma comes from the posterior covariance (J^T J / s^2 + prior^-2)^-1, J the
@@ -36,6 +38,10 @@ NOISE_FLOOR = 1e-5  # of the length: no tracker is better
 ROBUST_SCALE = 2.0  # residual units: beyond, soft-L1 weighs errors linearly
 SELECTION_TOLERANCE = 0.02  # a richer model must predict held-out motions 2 % better to be chosen
 MIN_SAMPLES = 10
+# The readings' overshoot (fit's nuisance unknown): prior 1-sigma and bound in reading steps (a
+# controller's coast is a fraction of a count, a worn lead screw's backlash a few).
+OVERSHOOT_PRIOR = 2.0
+OVERSHOOT_BOUND = 10.0
 TIME_BLOCKS = 4  # folds for data without motion labels or several files
 # Cross-validation only predicts held-out samples: on ftdcr_v4 its held-out errors with this
 # tolerance agree with a 1e-10 fit's to 0.01 mm, at two thirds of the evaluations.
@@ -64,6 +70,14 @@ class FitResult:
     unseen: list[dict[int, float]] = field(default_factory=list)
     noise: float = 0.0  # m, the residual unit the data showed (robust RMS of the tip error per axis)
     covariance: np.ndarray | None = None  # posterior covariance of x (sigma is its diagonal's root)
+    # m: how far past its reading each actuator rests in the direction it last moved (data.py),
+    # found with x when the data has count readings and their approach directions, else 0
+    overshoot: float = 0.0
+    overshoot_sigma: float = 0.0
+
+    def true_pulls(self, data: Dataset) -> np.ndarray:
+        """The pulls of data (the same robot and controllers) with the fitted overshoot applied."""
+        return data.pulls + self.overshoot * data.approach
 
     @property
     def spec(self) -> ModelSpec:
@@ -154,6 +168,32 @@ def _uncertainty(result, data_rows: int, priors: np.ndarray) -> tuple[np.ndarray
     return np.sqrt(variance), variance / priors ** 2 > 0.5, _unseen(covariance, priors), covariance
 
 
+def _pull_jacobian(model: CalibrationModel, x: np.ndarray, pulls: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """d(tips)/d(pulls) (M, 3, actuators) by central differences (a slack cable's column is 0)."""
+    columns = []
+    for k in range(pulls.shape[1]):
+        moved = np.zeros_like(pulls)
+        moved[:, k] = step
+        columns.append((model.predict(x, pulls + moved) - model.predict(x, pulls - moved)) / (2 * step))
+    return np.stack(columns, axis=2)
+
+
+def _whitening(model: CalibrationModel, x: np.ndarray, data: Dataset, measured: np.ndarray,
+               noise: float) -> np.ndarray | None:
+    """(M, 3, 3) W with W C W^T = I for each sample's tip covariance C = noise^2 I + J_p
+    diag(pull_sigma^2) J_p^T over its measured axes (an unmeasured axis: identity, kept apart so
+    it never mixes into a measured one); None when every pull is exact (W = I / noise)."""
+    if not np.any(data.pull_sigma > 0):
+        return None
+    j = _pull_jacobian(model, x, data.pulls)
+    covariance = np.einsum("mia,m,mja->mij", j, data.pull_sigma ** 2, j)
+    apart = ~measured[:, :, None] | ~measured[:, None, :]
+    covariance[apart] = 0.0
+    covariance += noise ** 2 * np.eye(3)[None]
+    covariance[:, [0, 1, 2], [0, 1, 2]] = np.where(measured, covariance[:, [0, 1, 2], [0, 1, 2]], 1.0)
+    return np.linalg.inv(np.linalg.cholesky(covariance))
+
+
 def _robust_loss(data_rows: int):
     """scipy's soft-L1 at ROBUST_SCALE on the data rows, plain squares on the prior rows: a
     prior is Gaussian, and a robust loss on it would let a parameter escape it as far as the
@@ -198,13 +238,36 @@ def fit(robot: Robot, data: Dataset, spec: ModelSpec, tolerance: float = 1e-10,
     inset = 1e-3 * (upper - lower)
     initial = np.clip(x0, lower + inset, upper - inset)
     pulls = data.pulls
+    # The readings' overshoot (data.py): one more unknown, true pull = reading + overshoot x
+    # approach, fitted with the rest and marginalised in their covariance. It is the data's (how
+    # the controllers stop), not the robot's, so it goes in no robot file.
+    step = float(np.max(data.pull_sigma)) * math.sqrt(12.0)
+    overshoot = bool(step > 0 and np.any(data.approach))
+    if overshoot:
+        x0 = np.append(x0, 0.0)
+        priors = np.append(priors, OVERSHOOT_PRIOR * step)
+        lower = np.append(lower, -OVERSHOOT_BOUND * step)
+        upper = np.append(upper, OVERSHOOT_BOUND * step)
+        initial = np.append(initial, 0.0)
+    count = len(model.parameters)
+    whitening = None  # per round, at where the round starts: see _whitening
 
-    def residuals(x):
-        tips = model.predict(x, pulls)
-        return np.concatenate([((tips - target) / noise)[measured], (x - x0) / priors])
+    def true_pulls(z):
+        return pulls + z[count] * data.approach if overshoot else pulls
 
-    def jacobian(x):
-        j = model.jacobian(x, pulls) / noise
+    def residuals(z):
+        error = model.predict(z[:count], true_pulls(z)) - target
+        error = error / noise if whitening is None else np.einsum("mij,mj->mi", whitening, error)
+        return np.concatenate([error[measured], (z - x0) / priors])
+
+    def jacobian(z):
+        j = model.jacobian(z[:count], true_pulls(z))
+        if overshoot:
+            # d tips / d overshoot: the pulls' derivative along each sample's approach directions.
+            x, at, h = z[:count], true_pulls(z), 1e-6
+            along = (model.predict(x, at + h * data.approach) - model.predict(x, at - h * data.approach)) / (2 * h)
+            j = np.concatenate([j, along[:, :, None]], axis=2)
+        j = j / noise if whitening is None else np.einsum("mij,mjp->mip", whitening, j)
         return np.concatenate([j[measured], np.diag(1.0 / priors)])
 
     rows = int(measured.sum())
@@ -213,6 +276,7 @@ def fit(robot: Robot, data: Dataset, spec: ModelSpec, tolerance: float = 1e-10,
     # and on a busy 2-core machine make each step ~5x slower.
     with threadpool_limits(limits=1):
         for _ in range(rounds):
+            whitening = _whitening(model, initial[:count], data, measured, noise)
             result = least_squares(residuals, initial, jac=jacobian, bounds=(lower, upper),
                                    loss=_robust_loss(rows), x_scale=priors, max_nfev=budget,
                                    ftol=tolerance, xtol=tolerance, gtol=tolerance)
@@ -225,11 +289,15 @@ def fit(robot: Robot, data: Dataset, spec: ModelSpec, tolerance: float = 1e-10,
                 break
             noise = max(noise * ratio, NOISE_FLOOR * robot_length(model.nominal))
             initial = result.x
-    x = result.x
     sigma, prior_bound, unseen, covariance = _uncertainty(result, rows, priors)
-    errors = tip_errors(model.predict(x, pulls), data.tips)
-    return FitResult(model, x, sigma, model.robot(x), errors, time.perf_counter() - started,
-                     evaluations, str(result.message), prior_bound, unseen, noise, covariance)
+    x = result.x[:count]
+    errors = tip_errors(model.predict(x, true_pulls(result.x)), data.tips)
+    fitted = FitResult(model, x, sigma[:count], model.robot(x), errors, time.perf_counter() - started,
+                       evaluations, str(result.message), prior_bound[:count],
+                       [u for u in unseen if count not in u], noise, covariance[:count, :count])
+    if overshoot:
+        fitted.overshoot, fitted.overshoot_sigma = float(result.x[count]), float(sigma[count])
+    return fitted
 
 
 def folds(data: Dataset) -> list[str]:
@@ -263,7 +331,7 @@ def cross_validate(robot: Robot, data: Dataset, spec: ModelSpec, groups: list[st
         train = data.subset(np.flatnonzero(~held))
         test = data.subset(np.flatnonzero(held))
         result = fit(robot, train, spec, CV_TOLERANCE, CV_EVALUATIONS, CV_ROUNDS)
-        errors[held] = tip_errors(result.model.predict(result.x, test.pulls), test.tips)
+        errors[held] = tip_errors(result.model.predict(result.x, result.true_pulls(test)), test.tips)
         parameters[name] = result.x
     return CrossValidation(spec, groups, errors, parameters, time.perf_counter() - started)
 

@@ -9,6 +9,17 @@ the frame rotation (the turn from the true to the turned fitted frame, about the
 axes), lengths, radii, stretch, stiffness, offsets, the frame translation and the marker. Sigmas are
 the fit's covariance carried through these same functions (a numerical Jacobian), so the turn
 itself is accounted for.
+
+Judging a recovery (verdict): the quantities are correlated (the frame's turn about x and its
+shift along y move the tip alike, so one chance error shows in both), and a fit whose covariance
+is right still puts one of 15 quantities beyond 2 sigma often and beyond 3 sigma in a few
+percent of runs. "Every quantity within k sigma" is therefore a test that fails a correct fit by
+chance, more often the more quantities there are. The verdict instead asks two questions whose
+chance of failing a correct fit is known: is the whole error vector, weighed by its covariance
+(its squared Mahalanobis distance, chi-square with as many degrees of freedom as independent
+quantities), within what a correct fit exceeds with probability `chance`; and is no single
+quantity farther off than the two-sided Gaussian bound at chance / (2 x count) (Bonferroni), the
+check for one parameter badly off among many good ones.
 """
 
 from __future__ import annotations
@@ -82,9 +93,9 @@ def _values(robot: Robot, truth: Robot, spec_terms: tuple[str, ...]) -> list[tup
     return out
 
 
-def compare(result: FitResult, truth: Robot) -> list[Quantity]:
-    """Every gauge-free quantity of the fitted robot beside truth's (a robot with a [calibration]
-    holding the true values, e.g. Plant.robot(nominal)), with sigmas from result.covariance."""
+def _propagate(result: FitResult, truth: Robot) -> tuple[list, list, np.ndarray]:
+    """(fitted, true) lists of (name, unit, SI value) and the quantities' covariance, the fit's
+    carried through _values by a numerical Jacobian."""
     if result.covariance is None:
         raise ValueError("the fit has no covariance")
     if len(truth.segments) != len(result.robot.segments):
@@ -99,13 +110,65 @@ def compare(result: FitResult, truth: Robot) -> list[Quantity]:
         moved = result.x.copy()
         moved[j] += h
         jacobian[:, j] = (np.array([v for _, _, v in _values(result.model.robot(moved), truth, terms)]) - base) / h
-    variance = np.einsum("ij,jk,ik->i", jacobian, result.covariance, jacobian)
-    sigma = np.sqrt(np.maximum(variance, 0.0))
+    return fitted, true, jacobian @ result.covariance @ jacobian.T
+
+
+def compare(result: FitResult, truth: Robot) -> list[Quantity]:
+    """Every gauge-free quantity of the fitted robot beside truth's (a robot with a [calibration]
+    holding the true values, e.g. Plant.robot(nominal)), with sigmas from result.covariance."""
+    fitted, true, covariance = _propagate(result, truth)
+    sigma = np.sqrt(np.maximum(np.diag(covariance), 0.0))
     out = []
     for (name, unit, value), (_, _, true_value), s in zip(fitted, true, sigma):
         scale = _SCALE[unit]
         out.append(Quantity(name, unit, value * scale, true_value * scale, float(s) * scale))
     return out
+
+
+@dataclasses.dataclass
+class Consistency:
+    """The whole error vector (fitted - true) against its covariance."""
+
+    distance2: float  # squared Mahalanobis distance
+    dof: int  # independent quantities (the angles' errors sum to 0 once the gauge is out)
+    p: float  # chance that a fit with a right covariance lands at least this far off
+
+
+def consistency(result: FitResult, truth: Robot) -> Consistency:
+    from scipy import stats
+    fitted, true, covariance = _propagate(result, truth)
+    error = np.array([a[2] - b[2] for a, b in zip(fitted, true)])
+    # In units of each quantity's sigma, so the rank cut below is scale-free (mm against rad).
+    sigma = np.sqrt(np.maximum(np.diag(covariance), 1e-300))
+    values, vectors = np.linalg.eigh(covariance / np.outer(sigma, sigma))
+    kept = values > 1e-9 * values.max()
+    projected = vectors[:, kept].T @ (error / sigma)
+    distance2 = float(np.sum(projected ** 2 / values[kept]))
+    dof = int(kept.sum())
+    return Consistency(distance2, dof, float(stats.chi2.sf(distance2, dof)))
+
+
+def z_limit(count: int, chance: float) -> float:
+    """|z| that any of count correct Gaussian quantities exceeds with probability at most chance."""
+    from scipy import stats
+    return float(stats.norm.isf(chance / (2 * count)))
+
+
+def verdict(result: FitResult, truth: Robot, chance: float = 1e-3) -> list[str]:
+    """What is wrong with the fit against the truth (empty: it is consistent with its own
+    uncertainty), each test failing a correct fit with probability at most chance."""
+    quantities = compare(result, truth)
+    check = consistency(result, truth)
+    problems = []
+    if check.p < chance:
+        problems.append(f"the errors together are farther off than their covariance allows: chi-square "
+                        f"{check.distance2:.1f} on {check.dof} degrees of freedom, p = {check.p:.1e} < {chance:g}")
+    limit = z_limit(len(quantities), chance)
+    for q in quantities:
+        if abs(q.z) > limit:
+            problems.append(f"{q.name} is {q.z:+.1f} sigma off its true value (limit {limit:.1f} for "
+                            f"{len(quantities)} quantities)")
+    return problems
 
 
 def table(quantities: list[Quantity]) -> list[str]:

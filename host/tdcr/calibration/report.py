@@ -64,6 +64,7 @@ def summary(calibration: Calibration, nominal_errors: np.ndarray | None = None) 
         "evaluations": result.evaluations,
         "parameters": parameter_rows(result, chosen.fold_parameters if chosen else None),
         "noise_mm": result.noise * 1e3,
+        "overshoot_mm": [result.overshoot * 1e3, result.overshoot_sigma * 1e3],
         "unseen": [{result.model.parameters[i].name: w for i, w in direction.items()}
                    for direction in result.unseen],
         "candidates": [_validation(v, length) for v in calibration.validations],
@@ -110,6 +111,10 @@ def text(summary_: dict) -> list[str]:
         start = "start" if row["name"].startswith("frame") else "nominal"
         out.append(f"  {row['name']:<30} {row['value']:10.3f} +- {row['sigma']:.3f}{unit:<4} "
                    f"({start} {row['nominal']:.3f}){flags}{folds}")
+    overshoot, overshoot_sigma = summary_["overshoot_mm"]
+    if overshoot_sigma > 0:
+        out.append(f"  {'(of the data) reading overshoot':<30} {overshoot:10.4f} +- {overshoot_sigma:.4f} mm  "
+                   f"(how far past its count reading an actuator rests, in the direction it last moved)")
     for direction in summary_["unseen"]:
         out.append("not seen by the data (held by the priors): " + " ".join(
             f"{w:+.2f} {name}" for name, w in direction.items()))
@@ -124,7 +129,7 @@ def plot(calibration: Calibration, out: str | pathlib.Path) -> None:
     import matplotlib.pyplot as plt
 
     data, result = calibration.data, calibration.fit
-    predicted = result.model.predict(result.x, data.pulls)
+    predicted = result.model.predict(result.x, result.true_pulls(data))
     scale = data.unit
     unit = "mm" if scale == 1000.0 else "m"
     chosen = calibration.chosen
