@@ -27,6 +27,7 @@ from helpers import STATE, connect, home_and_arm, wait_for
 
 TDCR = [sys.executable, "-m", "tdcr"]
 THREE_SEGMENTS = str(pathlib.Path(__file__).parent / "three_segments.toml")
+COUNT = 0.05e-3  # m, one encoder count at the sim controllers' 20 counts/mm (ENC_CPM)
 # A terminal's auto-repeat: the first repeat after 0.5 s, then 30 per second (GNOME, X11 alike).
 REPEAT_DELAY, REPEAT_EVERY = 0.5, 1 / 30
 
@@ -110,6 +111,13 @@ def _fresh_tip(link, model):
     return _tip(link, model)
 
 
+def _cables(link, model) -> tuple[np.ndarray, np.ndarray]:
+    """(measured, commanded) cable lengths (m) of every segment, from the newest telemetry."""
+    states = link.telemetry.newest_cable_states()
+    return tuple(np.concatenate([np.asarray(getattr(states[k], field)) for k in range(model.segment_count)])
+                 for field in ("length", "length_setpoint"))
+
+
 def _bend(state, robot, arcs) -> None:
     """Home, arm and move to a bent pose with the library, then disarm: where the jog starts."""
     model = KinematicModel(robot)
@@ -150,8 +158,10 @@ def test_a_held_key_moves_continuously_and_stops_on_release(start_sim):
             released, _ = _tip(link, model)
             time.sleep(1.0)
             stopped, _ = _fresh_tip(link, model)
+            stopped_cables = _cables(link, model)
             time.sleep(0.5)
-            still, _ = _fresh_tip(link, model)
+            _fresh_tip(link, model)
+            still_cables = _cables(link, model)
             _no_faults(link, jog)
             assert all(link.state(c) == STATE["ARMED"] for c in link.controllers)
         jog.send(b"q")
@@ -172,7 +182,10 @@ def test_a_held_key_moves_continuously_and_stops_on_release(start_sim):
     assert moved > 0.025, moved
     # Let go: it stops within one step (5 mm) of where it was, and stays.
     assert stopped[0] - released[0] < 0.005 + 0.001, (released, stopped)
-    assert np.linalg.norm(still - stopped) < 2e-4, (stopped, still)
+    # Stays: nothing new commanded, and every cable within a holding controller's one-count
+    # jitter either way (one count moves this tip up to ~0.2 mm, so the tip is no measure here).
+    np.testing.assert_allclose(still_cables[1], stopped_cables[1], atol=1e-9)
+    assert np.abs(still_cables[0] - stopped_cables[0]).max() <= 2 * COUNT + 1e-9, (stopped_cables, still_cables)
 
 
 def test_arrows_and_page_keys_move_and_do_not_quit_but_escape_does(start_sim):
