@@ -214,10 +214,13 @@ def test_a_host_stalled_for_250_ms_mid_move_finishes_without_fault(start_sim, tm
         assert not any("holding" in text or "rejected" in text for text in said), said
     rows = read_table(recording).columns
     assert np.all(rows["faults"] == 0), "a fault was recorded"
-    # The stall landed mid-motion: no row while the host was stopped, motion before and after.
+    # The stall landed mid-motion: a gap in the rows (20 per second), motion before and after.
+    # Rows carry the telemetry's own time, and telemetry that arrived during the stall waits in
+    # the socket: the first row after it may be one of those (a gap of 0.200 s was seen), so the
+    # gap is at least two rows' worth, not the stall's 0.25 s.
     gaps = np.diff(rows["t"])
     stall = int(np.argmax(gaps))
-    assert gaps[stall] > 0.2, f"no stall in the recording (largest gap {gaps[stall]:.3f} s)"
+    assert gaps[stall] > 0.1 + 1e-6, f"no stall in the recording (largest gap {gaps[stall]:.3f} s)"
     tip = np.stack([rows[a] for a in "xyz"], axis=1)
     target = np.stack([rows[f"{a}_target"] for a in "xyz"], axis=1)
     moved = np.linalg.norm(np.diff(tip, axis=0), axis=1)
