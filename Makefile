@@ -68,13 +68,16 @@ TEST_STAGES := test-host test-firmware firmware-size qemu-test test-system test-
 test: $(STAMP)
 	@MAKE="$(MAKE)" $(PYTHON) tools/run_stages.py $(TEST_STAGES)
 
-# Two pytest workers (pytest-xdist), a test file each at a time: the system tests mostly wait on
-# the sims' clocks, so two at once nearly halve the time on CI's 2 cores. TEST_WORKERS=0: in turn.
+# pytest workers (pytest-xdist), a test file each at a time, files in the order the suite's
+# conftest gives (xdist's own reordering off). The host tests use the 2 cores; the system tests
+# mostly wait on the sims' clocks (one at a time keeps 0.4 of a core busy, sims included), so
+# three at once take 325 s against 378 s for two with a busy loop beside them. 0: in turn.
 TEST_WORKERS ?= 2
-PYTEST_PARALLEL := $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
+SYSTEM_TEST_WORKERS ?= 3
+parallel = $(if $(filter 0,$(1)),,-n $(1) --dist loadfile --no-loadscope-reorder)
 
 test-host: $(STAMP) protocol ui-deps
-	$(VPY) -m pytest -q $(PYTEST_PARALLEL) tests/host
+	$(VPY) -m pytest -q $(call parallel,$(TEST_WORKERS)) tests/host
 
 test-firmware: $(STAMP) protocol
 	@$(PYTHON) tools/check_deps.py --require firmware
@@ -108,7 +111,7 @@ sim: $(STAMP) protocol
 # Includes the dashboard's tests in headless chromium (Debian's chromium and chromium-driver).
 test-system: $(STAMP) sim ui-deps
 	@$(PYTHON) tools/check_deps.py --require browser
-	$(VPY) -m pytest -q $(PYTEST_PARALLEL) tests/system
+	$(VPY) -m pytest -q $(call parallel,$(SYSTEM_TEST_WORKERS)) tests/system
 
 # libFuzzer on the firmware's MAVLink parser and dispatcher; `make test` runs a short bounded pass.
 FUZZ_SECONDS ?= 300

@@ -18,12 +18,28 @@ REPO = pathlib.Path(__file__).resolve().parents[2]
 # with the 1 kHz control loop (each sim process then needs about TIME_SCALE x real-time CPU).
 TIME_SCALE = 4.0
 
-# Under pytest-xdist (`make test-system` runs two workers) each worker's sims, and those of the
+# Under pytest-xdist (`make test-system` runs three workers) each worker's sims, and those of the
 # `tdcr sim start` it runs, take their UDP ports from a range of its own: two sims started at the
 # same moment would find the same ports free, and one worker's host could talk to the other's sim.
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
 if _WORKER.startswith("gw"):
     os.environ[sim.FIRST_PORT_ENV] = str(sim.FIRST_PORT + 200 * (int(_WORKER[2:]) + 1))
+
+
+# The files in the order the workers take them, longest first (seconds each with 2 workers and a
+# busy loop, 2026-12-24: 91 87 77 69 61 56 52 50 42 37 34 31 22 20 12), so no long file starts
+# last while the other workers run out of work. The Makefile turns off xdist's own reordering
+# (by number of tests, which put test_can_cli's 77 s in 4 tests behind most of the others).
+# Files not named here run after these, in name order.
+LONGEST_FIRST = ("test_motion.py", "test_host_safety.py", "test_can_cli.py", "test_signing.py",
+                 "test_firmware_safety.py", "test_chain.py", "test_ui.py", "test_jog.py", "test_wheel.py",
+                 "test_api.py", "test_sim_calibration.py", "test_flash.py", "test_can.py", "test_safety.py",
+                 "test_soak.py")
+
+
+def pytest_collection_modifyitems(items) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: a file's tests keep their order
 
 
 @pytest.fixture(scope="session")
