@@ -5,7 +5,9 @@ of the robot's length, then the robust RMS the fit shows, refitted until they ag
 pull readings have an error of their own, data.py's pull_sigma, each sample's tip error is
 whitened by its covariance noise^2 I + J_p diag(pull_sigma^2) J_p^T, J_p = d tip / d pulls), under
 soft-L1 (quadratic up to ROBUST_SCALE of them, linear beyond, so a mis-tracked frame cannot drag
-the fit), plus one Gaussian prior residual per parameter, (value - nominal) / prior. Each
+the fit), plus one Gaussian prior residual per parameter, (value - nominal) / prior. Count
+readings with approach directions (a tdcr recording) add one unknown of the data, the
+actuators' overshoot past their readings (data.py), fitted and marginalised with the rest. Each
 parameter's 1-sigma comes from the posterior covariance (J^T J / s^2 + prior^-2)^-1, J the
 loss-weighted Jacobian of the data rows, s the noise: an honest spread when the model is right,
 too small when it is not (the report also gives each parameter's range over the
