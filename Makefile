@@ -74,6 +74,8 @@ test: $(STAMP)
 # three at once take 325 s against 378 s for two with a busy loop beside them. 0: in turn.
 TEST_WORKERS ?= 2
 SYSTEM_TEST_WORKERS ?= 3
+# QEMU tests: two emulators at once, a test at a time each, longest first (tests/qemu/conftest.py).
+QEMU_TEST_WORKERS ?= 2
 parallel = $(if $(filter 0,$(1)),,-n $(1) --dist loadfile --no-loadscope-reorder)
 
 test-host: $(STAMP) protocol ui-deps
@@ -97,7 +99,7 @@ qemu-test: $(STAMP) protocol
 	@$(PYTHON) tools/check_deps.py --require qemu
 	$(PIO_PREP)
 	$(PIO) run -s -e qemu
-	$(VPY) -m pytest -q tests/qemu
+	$(VPY) -m pytest -q $(if $(filter 0,$(QEMU_TEST_WORKERS)),,-n $(QEMU_TEST_WORKERS) --dist load --maxschedchunk 1) tests/qemu
 
 # The host tool as a wheel in dist/, to install without the checkout (docs/install.md).
 wheel: $(STAMP)

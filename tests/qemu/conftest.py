@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import pathlib
 import re
@@ -23,6 +24,18 @@ IMAGE = REPO / ".pio" / "build" / ENV / "firmware.elf"
 BOOT_TIMEOUT_S = 10.0
 
 
+# Each test boots its own emulator, on the host's clock at the sims' priority, so `make
+# qemu-test` runs two at once, handed out a test at a time in this order (longest first: 34, 28
+# and 20 s of the 94): with a busy loop beside them 69 s instead of 98.
+LONGEST_FIRST = ("test_provision_reboot_home_arm_and_move",
+                 "test_a_stack_overflow_hits_the_guard_cuts_the_outputs_and_resets_with_its_cause")
+
+
+def pytest_collection_modifyitems(items) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.originalname, len(rank)))
+
+
 @pytest.fixture(scope="session")
 def qemu_image() -> pathlib.Path:
     """The QEMU env's firmware.elf, (re)built once per session through the project's PlatformIO setup."""
@@ -33,8 +46,14 @@ def qemu_image() -> pathlib.Path:
     if env.get("PIO_ONLINE") != "1":
         env.setdefault("PLATFORMIO_CORE_DIR", str(REPO / ".pio-core"))
         subprocess.run([sys.executable, str(REPO / "tools" / "pio_offline.py")], check=True, env=env)
-    build = subprocess.run([str(pio), "run", "-s", "-d", str(REPO), "-e", ENV], env=env,
-                           capture_output=True, text=True)
+    # One build at a time (`make qemu-test` runs two workers, each building once): two PlatformIO
+    # runs in one build folder would overwrite each other's files.
+    lock_path = REPO / ".pio" / "qemu-build.lock"
+    lock_path.parent.mkdir(exist_ok=True)
+    with open(lock_path, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        build = subprocess.run([str(pio), "run", "-s", "-d", str(REPO), "-e", ENV], env=env,
+                               capture_output=True, text=True)
     assert build.returncode == 0, f"`pio run -e {ENV}` failed:\n{build.stdout}{build.stderr}"
     assert IMAGE.is_file()
     return IMAGE
