@@ -69,10 +69,12 @@ test: $(STAMP)
 	@MAKE="$(MAKE)" $(PYTHON) tools/run_stages.py $(TEST_STAGES)
 
 # pytest workers (pytest-xdist), a test file each at a time, files in the order the suite's
-# conftest gives (xdist's own reordering off). The host tests use the 2 cores; the system tests
-# mostly wait on the sims' clocks (one at a time keeps 0.4 of a core busy, sims included), so
-# three at once take 325 s against 378 s for two with a busy loop beside them. 0: in turn.
-TEST_WORKERS ?= 2
+# conftest gives (xdist's own reordering off). The system tests mostly wait on the sims' clocks
+# (one at a time keeps 0.4 of a core busy, sims included): three at once took 327 s against 378 s
+# for two beside a busy loop. The host tests fill both cores: three workers gain nothing on an
+# idle machine (95 s against 91 s) but beside another job take a larger share (101 s against
+# 122 s), as CI runners share their cores. 0: in turn.
+TEST_WORKERS ?= 3
 SYSTEM_TEST_WORKERS ?= 3
 # QEMU tests: two emulators at once, a test at a time each, longest first (tests/qemu/conftest.py).
 QEMU_TEST_WORKERS ?= 2
