@@ -135,6 +135,8 @@ class Consistency:
 
 
 def consistency(result: FitResult, truth: Robot) -> Consistency:
+    """The squared Mahalanobis distance of fitted - true over the quantities compare() gives,
+    on the directions their covariance spans, and its chi-square tail probability."""
     from scipy import stats
     fitted, true, covariance = _propagate(result, truth)
     error = np.array([a[2] - b[2] for a, b in zip(fitted, true)])
@@ -156,7 +158,8 @@ def z_limit(count: int, chance: float) -> float:
 
 def verdict(result: FitResult, truth: Robot, chance: float = 1e-3) -> list[str]:
     """What is wrong with the fit against the truth (empty: it is consistent with its own
-    uncertainty), each test failing a correct fit with probability at most chance."""
+    uncertainty). Each of the two tests fails a fit with a right covariance with probability at
+    most chance (both together at most twice that)."""
     quantities = compare(result, truth)
     check = consistency(result, truth)
     problems = []
