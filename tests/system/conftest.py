@@ -28,9 +28,10 @@ if _WORKER.startswith("gw"):
 
 # The files in the order the workers take them, longest first (seconds each with 2 workers and a
 # busy loop, 2026-12-24: 91 87 77 69 61 56 52 50 42 37 34 31 22 20 12), so no long file starts
-# last while the other workers run out of work. The Makefile turns off xdist's own reordering
-# (by number of tests, which put test_can_cli's 77 s in 4 tests behind most of the others).
-# Files not named here run after these, in name order.
+# last while the other workers run out of work (the Makefile turns off xdist's own reordering, by
+# number of tests). With three workers it measured the same as xdist's order (327 s against
+# 325 s beside a busy loop): kept as insurance for when a file grows. Files not named here run
+# after these, in name order.
 LONGEST_FIRST = ("test_motion.py", "test_host_safety.py", "test_can_cli.py", "test_signing.py",
                  "test_firmware_safety.py", "test_chain.py", "test_ui.py", "test_jog.py", "test_wheel.py",
                  "test_api.py", "test_sim_calibration.py", "test_flash.py", "test_can.py", "test_safety.py",

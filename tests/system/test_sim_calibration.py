@@ -77,7 +77,7 @@ def test_calibration_recovers_the_hidden_plant(start_sim, tmp_path):
     # tests that fail a fit with a right covariance once in a thousand runs (recovery.verdict).
     # The actuators rest a quarter count past their readings in the direction they moved: the fit
     # carries that as an unknown of the data (data.py); without it the errors came out 1.2-1.3x
-    # the sigmas and this failed about one run in ten.
+    # the sigmas, and the old "80 % within 2 sigma" failed 3 of 13 runs beside other tests.
     assert result.overshoot_sigma > 0, "the recording's count readings were not seen"
     problems = recovery.verdict(result, truth)
     assert not problems, "\n".join(problems + recovery.table(recovery.compare(result, truth)))
