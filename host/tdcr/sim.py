@@ -354,7 +354,10 @@ def wait_for_heartbeat(connection: str, timeout_s: float) -> bool:
     """True once the controller at `connection` sends a HEARTBEAT (we send ours first)."""
     from pymavlink import mavutil  # imported here: the launcher's other paths do not need it
 
+    from tdcr.link.channel import hear_only_the_destination
+
     link = mavutil.mavlink_connection(connection, source_system=255, source_component=190)
+    hear_only_the_destination(link)  # not another sim still streaming to a port we were given
     try:
         deadline = time.monotonic() + timeout_s
         next_ping = 0.0

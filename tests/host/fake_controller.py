@@ -151,6 +151,12 @@ class FakeController:
             self._mav.signing.sign_outgoing = True
             self._mav.signing.allow_unsigned_callback = lambda mav, msg_id: True
 
+    def stream_to(self, address: tuple[str, int]) -> None:
+        """Send to `address` as to a host that spoke to it earlier (as the sim firmware does to
+        every host heard in its last 10 s, whether or not that host's socket is still open)."""
+        with self._lock:
+            self._peer = address
+
     def inject_fault(self, flags: int) -> None:
         """A latched fault as the firmware would raise it: outputs off, state FAULT, a STATUSTEXT."""
         with self._lock:

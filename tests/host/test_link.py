@@ -8,8 +8,8 @@ import pytest
 from fake_controller import ARMED, DISARMED, FakeController
 from tdcr import protocol
 from tdcr.errors import CommandError, DialectMismatchError, LinkError, LinkLostError, ParamError
-from tdcr.link import (CommandDenied, CommandFailed, CommandRejected, CommandTimeout, CommandUnsupported,
-                       RobotLink, state_name)
+from tdcr.link import (Channel, CommandDenied, CommandFailed, CommandRejected, CommandTimeout, CommandUnsupported,
+                       RobotLink, discover, send_gcs_heartbeat, state_name)
 
 
 @pytest.fixture
@@ -263,6 +263,21 @@ def test_stop_all_estops_every_controller_even_if_one_refuses(fakes, link_to):
 def test_a_bad_connection_string_is_named_with_the_forms_that_work(connection, words):
     with pytest.raises(LinkError, match=re.escape(words)):
         RobotLink.connect([connection], timeout=0.5)
+
+
+def test_a_udp_connection_hears_only_the_controller_it_was_opened_to(fakes):
+    # A controller keeps streaming to a host whose socket has closed; when the kernel gives that
+    # port to a new socket aimed at another controller, the new connection must not hear two
+    # (seen in CI: "two controllers answer as component 25" on two sims' ports).
+    ours, stray = fakes(index=1, segments=(1,)), fakes(index=0, segments=(0,))
+    channel = Channel(ours.connection)
+    try:
+        send_gcs_heartbeat(channel)  # binds the socket to its port
+        stray.stream_to(("127.0.0.1", channel._conn.port.getsockname()[1]))
+        found = discover(channel, timeout=2.0, send_heartbeat=lambda: send_gcs_heartbeat(channel), settle=0.5)
+    finally:
+        channel.close()
+    assert found == [(1, ours.component)]
 
 
 def test_a_refused_tcp_connection_is_one_error_and_nothing_on_stdout(capsys):

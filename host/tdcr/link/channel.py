@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import queue
+import socket
 import threading
 import time
 from typing import Any, Callable
@@ -32,6 +33,22 @@ def _check_socket(connection: str) -> None:
     if not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise LinkError(f"{connection}: expected {connection.split(':')[0]}:HOST:PORT with a port "
                         f"number 1-65535")
+
+
+def hear_only_the_destination(conn) -> None:
+    """Make a pymavlink udpout: connection receive only datagrams from the address it sends to.
+
+    pymavlink reads whatever arrives at its socket's port. A controller (a sim, a UDP bridge)
+    streams to every host that spoke to it recently, including one whose socket has closed; when
+    the kernel hands that port to a new socket aimed at another controller, the new socket hears
+    both, and two controllers seem to answer on one connection. A connected UDP socket gets only
+    its peer's datagrams (and ECONNREFUSED while nothing listens there, which pymavlink's recv
+    reads as no data)."""
+    host, port = conn.destination_addr
+    address = (socket.gethostbyname(host), port)
+    conn.destination_addr = address
+    conn.resolved_destination_addr = address[0]  # pymavlink's own cache: no lookup per packet
+    conn.port.connect(address)
 
 
 def _split_serial(connection: str) -> tuple[str, int]:
@@ -125,6 +142,8 @@ class Channel:
                     self._conn = mavutil.mavlink_connection(
                         connection, source_system=source_system, source_component=source_component,
                         dialect="tdcr", autoreconnect=False)
+                if connection.startswith("udpout:"):
+                    hear_only_the_destination(self._conn)
             else:
                 port, baud = _split_serial(connection)
                 self._conn = mavutil.mavlink_connection(
