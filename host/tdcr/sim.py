@@ -23,6 +23,7 @@ FIRST_PORT = 14561  # one UDP port per controller, counting up; ports in use are
 # Another first port for every sim started from this environment: two sims started at the same
 # moment (two users, or two test workers) would both find the same ports free.
 FIRST_PORT_ENV = "TDCR_SIM_FIRST_PORT"
+BINARY_ENV = "TDCR_SIM_BINARY"  # the sim firmware to run instead of the checkout's build
 CAN_CHANNEL = "vcan0"  # the bus simulator serves any channel name; this one reads like Linux's
 CAN_BITRATE = 1_000_000
 SIM_UID_PREFIX = b"TDCRSIM\0"  # hal_unique_id() of the sim port: this + the controller index
@@ -215,7 +216,7 @@ NO_BINARY = ("this tdcr runs without a checkout, so it cannot build the sim firm
 def sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path | None:
     """The sim firmware program: `binary` if given, else $TDCR_SIM_BINARY, else the checkout's
     `pio run -e sim` output; None without any of them (an installed tdcr)."""
-    explicit = binary or os.environ.get("TDCR_SIM_BINARY")
+    explicit = binary or os.environ.get(BINARY_ENV)
     if explicit:
         return pathlib.Path(explicit)
     root = checkout.root()
@@ -225,7 +226,7 @@ def sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path | None:
 def build_sim_binary(binary: str | os.PathLike | None = None) -> pathlib.Path:
     """The sim firmware to run: a given one as it is, else built from the checkout with
     PlatformIO through the offline core, as `make sim` does."""
-    if binary or os.environ.get("TDCR_SIM_BINARY"):
+    if binary or os.environ.get(BINARY_ENV):
         return sim_binary(binary)
     root = checkout.root()
     if root is None:

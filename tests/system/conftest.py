@@ -43,10 +43,16 @@ def pytest_collection_modifyitems(items) -> None:
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: a file's tests keep their order
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="session", autouse=True)
 def sim_binary() -> pathlib.Path:
-    """The sim firmware, built once per session through the project's PlatformIO setup."""
-    return sim.build_sim_binary()
+    """The sim firmware, built once per session through the project's PlatformIO setup.
+
+    Every sim the session starts, in-process or by a `tdcr sim start` it runs, then runs this
+    program: left to the default, each would ask PlatformIO whether the build is up to date
+    (about 2 s of wall and 1 s of CPU, under the build lock: 78 times a suite, 2026-12-24)."""
+    binary = sim.build_sim_binary()
+    os.environ[sim.BINARY_ENV] = str(binary)
+    return binary
 
 
 @pytest.fixture(autouse=True)
