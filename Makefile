@@ -20,7 +20,7 @@ PIO_PREP := $(VPY) tools/pio_offline.py
 endif
 PIO := $(PIO_ENV) $(VENV)/bin/pio
 
-.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz firmware-size qemu-test bench fuzz protocol docs sim wheel ui-deps clean
+.PHONY: all venv deps demo test test-host test-firmware test-system test-fuzz firmware-size qemu-test bench fuzz protocol docs sim wheel ui-deps bytecode clean
 
 all: test
 
@@ -34,6 +34,12 @@ $(STAMP): host/pyproject.toml
 	@touch $@
 
 venv: $(STAMP)
+
+# The checkout's own modules compiled to bytecode, written even where PYTHONDONTWRITEBYTECODE is
+# set (container images often set it): without it every `tdcr` process compiles its 70 modules
+# again, 0.1 s of CPU each time and some 190 times in the system tests.
+bytecode: $(STAMP)
+	@$(VPY) -m compileall -q host/tdcr protocol
 
 # Prints the one apt-get line for everything the firmware, QEMU and fuzz targets need.
 deps:
@@ -59,7 +65,7 @@ $(UI_STAMP): $(UI_WEB)/package.json $(UI_WEB)/package-lock.json
 ui-deps: $(UI_STAMP)
 
 # The seed's experiment on SITL (1-segment prototype, then the 2-segment design): see tools/demo.py.
-demo: $(STAMP) sim
+demo: $(STAMP) sim bytecode
 	$(VPY) tools/demo.py
 
 TEST_STAGES := test-host test-firmware firmware-size qemu-test test-system test-fuzz
@@ -80,7 +86,7 @@ SYSTEM_TEST_WORKERS ?= 3
 QEMU_TEST_WORKERS ?= 2
 parallel = $(if $(filter 0,$(1)),,-n $(1) --dist loadfile --no-loadscope-reorder)
 
-test-host: $(STAMP) protocol ui-deps
+test-host: $(STAMP) protocol ui-deps bytecode
 	$(VPY) -m pytest -q $(call parallel,$(TEST_WORKERS)) tests/host
 
 test-firmware: $(STAMP) protocol
@@ -96,7 +102,7 @@ firmware-size: $(STAMP) protocol
 	$(VPY) tools/check_size.py
 
 # The stm32f4 image in qemu-system-arm (netduinoplus2), driven by the unchanged host tool.
-qemu-test: $(STAMP) protocol
+qemu-test: $(STAMP) protocol bytecode
 	@$(PYTHON) tools/check_deps.py --require arm
 	@$(PYTHON) tools/check_deps.py --require qemu
 	$(PIO_PREP)
@@ -113,7 +119,7 @@ sim: $(STAMP) protocol
 	$(PIO) run -s -e sim
 
 # Includes the dashboard's tests in headless chromium (Debian's chromium and chromium-driver).
-test-system: $(STAMP) sim ui-deps
+test-system: $(STAMP) sim ui-deps bytecode
 	@$(PYTHON) tools/check_deps.py --require browser
 	$(VPY) -m pytest -q $(call parallel,$(SYSTEM_TEST_WORKERS)) tests/system
 
