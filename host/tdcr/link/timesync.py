@@ -46,7 +46,7 @@ class ClockMap:
     (RATE_MIN..RATE_MAX, and RATE_STEP per refit once settled).
     """
 
-    def __init__(self, window: int = 40):
+    def __init__(self, window: int = 100):  # 10 s of ClockRefresher's samples
         self.samples: deque[ClockSample] = deque(maxlen=window)
         self.rate = 1.0
         self._h0 = 0.0
@@ -187,9 +187,16 @@ class ClockSync:
 
 class ClockRefresher:
     """A daemon thread sending one TIMESYNC request per controller every `interval` s, so the fits
-    keep improving (a longer time span pins the rate down) and follow drift."""
+    keep improving (a longer time span pins the rate down) and follow drift.
 
-    def __init__(self, clocks: list[ClockSync], interval: float = 0.25):
+    Ten a second: on a loaded host most round trips are slow and only the fastest few set the fit,
+    so how soon after connecting two controllers agree depends on how many come. Replayed
+    TIMESYNC samples of 2-segment moves beside `make test-system` and two busy loops (2 cores,
+    2026-12-24): at 4 a second (window 40) the two maps differed by up to 1.8 ms in the first 5 s
+    and 0.4 ms later; at 10 (window 100), 0.8 and 0.2 ms. A request and its answer are about 30
+    bytes each (MAVLink 2, unsigned)."""
+
+    def __init__(self, clocks: list[ClockSync], interval: float = 0.1):
         self.clocks = clocks
         self.interval = interval
         self._stop = threading.Event()
