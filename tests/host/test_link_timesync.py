@@ -119,3 +119,16 @@ def test_a_rate_that_is_not_a_clock_is_refused():
     clock.add(ClockSample(host=0.0, controller=5.0, rtt=0.0004))
     clock.add(ClockSample(host=0.1, controller=5.0 - 1.0, rtt=0.0004))  # time running backwards
     assert clock.rate == 1.0
+
+
+def test_one_fast_round_trip_among_slow_ones_still_gives_the_rate():
+    # A loaded host: one lucky 0.1 ms round trip first, the others 2 ms, of a sim at --time-scale 4.
+    # The fast one alone sets the offset but spans no time; the rate must come from the rest,
+    # not stay 1.0 (seen: every setpoint of one segment dropped as too late, the other fine).
+    clock = ClockMap()
+    for i in range(8):
+        host = 50.0 + 0.015 * i
+        rtt = 0.0001 if i == 0 else 0.002  # the first: no rate could be fitted before it
+        clock.add(ClockSample(host=host, controller=7.0 + 4.0 * (host - 50.0), rtt=rtt))
+    assert clock.rate == pytest.approx(4.0, rel=1e-3)
+    assert clock.to_controller(51.0) == pytest.approx(7.0 + 4.0, abs=1e-3)

@@ -85,6 +85,12 @@ class ClockMap:
         best_rtt = self.best_rtt()
         good = [s for s in self.samples if s.rtt <= 2.0 * best_rtt + 0.0005]
         h0, c0, rate = self._line(good)
+        if rate is None:
+            # The fast round trips came too close together for a rate (one lucky sample among slow
+            # ones on a loaded host): the rate from all of them, which span more time, rather than
+            # keeping 1.0, which for a sim at --time-scale 4 is a clock a quarter as fast. The
+            # offset stays the fast ones'.
+            rate = self._line(list(self.samples))[2]
         if len(good) >= 5 and rate is not None:
             residuals = [s.controller - (c0 + rate * (s.host - h0)) for s in good]
             ordered = sorted(abs(r) for r in residuals)
