@@ -19,6 +19,9 @@ from conftest import REPO
 from helpers import wait_for
 
 COAST_US = 200_000  # controller us: an actuator let go coasts to rest well within this
+# Controller us from the newest telemetry the host had when the caller raised to the drivers going
+# off: a disarm on its way, beside other work on a 2-core machine (0.04 s seen under two busy loops).
+LET_GO_WITHIN_US = 500_000
 
 
 def _newest_time_us(session) -> int:
@@ -66,7 +69,14 @@ def test_a_caller_raising_mid_motion_leaves_the_robot_disarmed_where_it_stopped(
     log = sim.plant_log(state.controllers[0], covering_us=end_us)
     moved = np.abs(log.at(stopped_us) - log.output_mm[0]).max()
     assert moved > 0.5, moved  # it was moving when the caller failed ...
-    after = log.between(stopped_us + COAST_US, end_us)
+    # ... was let go soon after (the drivers off: every duty 0 from then on; judged from the plant,
+    # as the newest telemetry the host had may be older than the moment the disarm arrived) ...
+    driven = np.flatnonzero(np.any(log.duty != 0, axis=1))
+    last_driven = driven[-1] if len(driven) else -1
+    assert last_driven + 1 < len(log.time_us), "the drivers were never let go"
+    let_go_us = log.time_us[last_driven + 1]
+    assert let_go_us - stopped_us < LET_GO_WITHIN_US, (let_go_us, stopped_us)
+    after = log.between(let_go_us + COAST_US, end_us)
     assert len(after.time_us) and np.abs(after.output_mm - after.output_mm[0]).max() < 0.01  # ... and stays
 
 
